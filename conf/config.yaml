@@ -1,0 +1,41 @@
+# One run: plant + data source + controller + method + optimiser, composed by Hydra.
+#   python -m pipeline plant=g1 method=vrft
+#   python -m pipeline -m plant=g1,g2,g3 method=vrft          (sweep; add hydra/launcher=joblib)
+defaults:
+  - plant: g1
+  - data: step
+  - controller: pid
+  - method: vrft
+  - optimiser: least_squares
+  - _self_
+
+# Feeds every seed (plant noise, broadband data, optimiser) unless a group sets its own.
+seed: 0
+
+acquire:
+  loop: closed            # closed: initial controller in the loop; open: u = the data signal
+  # Gains of the initial controller (names of the controller group). Default: the Ziegler–Nichols
+  # PID of v-tiger eq (22), K(s) = 0.6 (1 + 1/(1.5708 s) + 0.3927 s).
+  initial_params: {KP: 0.6, KI: 0.381971, KD: 0.23562}
+
+validate:
+  reference: null         # a data-source config for the validation run; null: the experiment's own
+
+tracking:
+  enabled: true
+  uri: null               # a tracking server; the environment variable MLFLOW_TRACKING_URI wins
+  root: null              # embedded store folder; null: <launch folder>/outputs
+  experiment: ddtune
+
+hydra:
+  job:
+    name: pipeline
+    chdir: false
+  run:
+    dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
+  sweep:
+    dir: outputs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
+    subdir: ${hydra.job.num}
+  callbacks:
+    pipeline:
+      _target_: pipeline.callbacks.PipelineCallback

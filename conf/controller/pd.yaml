@@ -1,0 +1,3 @@
+_target_: methods.controllers.pid
+form: backward
+terms: PD

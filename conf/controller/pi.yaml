@@ -1,0 +1,3 @@
+_target_: methods.controllers.pid
+form: backward            # backward | velocity | filtered
+terms: PI

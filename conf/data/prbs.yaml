@@ -1,0 +1,8 @@
+# Broadband binary input for open-loop VRFT (acquire.loop=open).
+_target_: pipeline.signals.PRBS
+amplitude: 1.0
+hold: 10                  # samples per bit
+seed: ${seed}
+start: 0.0
+duration: 30.0
+offset: 0.0

@@ -1,0 +1,6 @@
+_target_: pipeline.signals.Square
+amplitude: 1.0
+period: 10.0
+start: 0.0
+duration: 30.0
+offset: 0.0

@@ -1,0 +1,6 @@
+_target_: pipeline.signals.WhiteNoise
+amplitude: 1.0            # standard deviation
+seed: ${seed}
+start: 0.0
+duration: 30.0
+offset: 0.0

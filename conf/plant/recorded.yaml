@@ -1,0 +1,6 @@
+# A recorded experiment: CSV with columns t, r, u, y (optionally y_iv), no simulator.
+#   python -m pipeline plant=recorded plant.path=data/run1.csv
+_target_: plants.recorded.RecordedPlant
+path: null
+name: null
+loop: closed              # how the data was taken (closed loop with the initial controller, or open)

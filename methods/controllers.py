@@ -1,0 +1,214 @@
+"""Controllers linear in their parameters: C(z, θ) = Σᵢ θᵢ βᵢ(z).
+
+A :class:`LinearController` is a basis of discrete transfer functions βᵢ with a name per parameter.
+Presets give the PID of each paper in its own discretisation:
+
+* :func:`pid` with ``form="velocity"``: mvrft-d-deadzone-usm.txt section 4,
+  C = [K_P(1 − z⁻¹) + K_I + K_D(1 − z⁻¹)²] / (1 − z⁻¹), gains in discrete units;
+* ``form="filtered"``: frit-rls-online-tuning.txt section II, θᵀφ(z) with
+  φ the discretisation of [1, 1/s, s/(τs + 1)];
+* ``form="backward"``: v-tiger-virtual-time-response.txt eq (23), K(s) = K_p + K_i/s + K_d s with
+  s = (1 − z⁻¹)/t_s.
+
+>>> c = pid(ts=0.01, form="backward")
+>>> c.names
+('KP', 'KI', 'KD')
+>>> tf = c.tf([0.6, 0.382, 0.2356])
+>>> [round(v, 4) for v in tf.b]
+[24.1638, -47.72, 23.56]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from methods.errors import ConfigError
+from methods.transfer import DiscreteTF, discretise, tf_from_config
+
+
+@dataclass(frozen=True, eq=False)
+class LinearController:
+    """C(z, θ) = Σ θᵢ βᵢ(z) over a basis of discrete transfer functions.
+
+    Parameters
+    ----------
+    basis : tuple of DiscreteTF
+        The basis functions βᵢ(z), all at the same sampling time.
+    names : tuple of str
+        One name per parameter, as they appear in ``summary.json``.
+    kind : str
+        Name of the parameterisation (``pid_velocity``, ``fir``, ...).
+    """
+
+    basis: tuple[DiscreteTF, ...]
+    names: tuple[str, ...]
+    kind: str = "basis"
+
+    def __post_init__(self) -> None:
+        if len(self.basis) == 0:
+            raise ConfigError("basis", "the controller needs at least one basis function")
+        if len(self.names) != len(self.basis):
+            raise ConfigError("names", f"{len(self.names)} names for {len(self.basis)} basis functions")
+        if len(set(self.names)) != len(self.names):
+            raise ConfigError("names", f"parameter names must be distinct, got {list(self.names)}")
+        ts = {b.ts for b in self.basis}
+        if len(ts) != 1:
+            raise ConfigError("basis", f"basis functions have different sampling times {sorted(ts)}")
+        den, nums = _common_denominator(self.basis)
+        den.setflags(write=False)
+        nums.setflags(write=False)
+        object.__setattr__(self, "_den", den)
+        object.__setattr__(self, "_nums", nums)
+
+    @property
+    def ts(self) -> float:
+        return self.basis[0].ts
+
+    @property
+    def n_params(self) -> int:
+        return len(self.basis)
+
+    @property
+    def denominator(self) -> np.ndarray:
+        """Common denominator A(z⁻¹) of the basis (ascending powers of z⁻¹, A[0] = 1)."""
+        return self._den  # type: ignore[attr-defined]
+
+    @property
+    def numerator_matrix(self) -> np.ndarray:
+        """Matrix Nᵀ with C(z, θ) = (θ @ N)(z⁻¹) / A(z⁻¹); shape (n_params, len)."""
+        return self._nums  # type: ignore[attr-defined]
+
+    def numerators(self, theta: np.ndarray) -> np.ndarray:
+        """Numerators of C for one θ (shape (n,)) or a population (shape (P, n))."""
+        return np.asarray(theta, dtype=float) @ self.numerator_matrix
+
+    def tf(self, theta: Sequence[float]) -> DiscreteTF:
+        """The controller C(z, θ) as one transfer function."""
+        theta = self.check_theta(theta)
+        return DiscreteTF(self.numerators(theta), self.denominator, self.ts)
+
+    def regressors(self, e: np.ndarray) -> np.ndarray:
+        """βᵢ(z) e(k) for every basis function: shape (N, n_params), from rest."""
+        return np.stack([b.filter(e) for b in self.basis], axis=-1)
+
+    def check_theta(self, theta: Sequence[float] | Mapping[str, float], key: str = "theta") -> np.ndarray:
+        """Return θ as an array, from a list or a name→value mapping, checking its length and names."""
+        if isinstance(theta, Mapping):
+            unknown = [k for k in theta if k not in self.names]
+            missing = [k for k in self.names if k not in theta]
+            if unknown or missing:
+                raise ConfigError(key, f"expected gains {list(self.names)}; "
+                                       + (f"unknown {unknown} " if unknown else "")
+                                       + (f"missing {missing}" if missing else ""))
+            theta = [theta[k] for k in self.names]
+        try:
+            arr = np.asarray(theta, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError(key, f"expected {self.n_params} numbers, got {theta!r}") from None
+        if arr.shape != (self.n_params,):
+            raise ConfigError(key, f"expected {self.n_params} values ({', '.join(self.names)}), got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ConfigError(key, f"gains must be finite, got {arr.tolist()}")
+        return arr
+
+    def named(self, theta: Sequence[float]) -> dict[str, float]:
+        return {k: float(v) for k, v in zip(self.names, theta)}
+
+    def to_dict(self, theta: Sequence[float]) -> dict[str, Any]:
+        """JSON form of the tuned controller: gains, basis and the resulting transfer function."""
+        return {
+            "kind": self.kind,
+            "params": self.named(theta),
+            "transfer_function": self.tf(theta).to_dict(),
+            "basis": [b.to_dict() for b in self.basis],
+        }
+
+
+def _common_denominator(basis: Sequence[DiscreteTF]) -> tuple[np.ndarray, np.ndarray]:
+    """Product of the distinct denominators, and each numerator brought onto it."""
+    distinct: list[np.ndarray] = []
+    for b in basis:
+        if b.a.size > 1 and not any(d.size == b.a.size and np.allclose(d, b.a, rtol=1e-12, atol=1e-14)
+                                    for d in distinct):
+            distinct.append(b.a)
+    den = np.array([1.0])
+    for d in distinct:
+        den = np.convolve(den, d)
+    nums = []
+    for b in basis:
+        rest = np.array([1.0])
+        skipped = False
+        for d in distinct:
+            if not skipped and d.size == b.a.size and np.allclose(d, b.a, rtol=1e-12, atol=1e-14):
+                skipped = True
+                continue
+            rest = np.convolve(rest, d)
+        nums.append(np.convolve(b.b, rest))
+    width = max(max(n.size for n in nums), 1)
+    mat = np.array([np.pad(n, (0, width - n.size)) for n in nums])
+    return den, mat
+
+
+# -- presets ---------------------------------------------------------------------------------
+_PID_TERMS = {"P": "KP", "I": "KI", "D": "KD"}
+
+
+def pid(ts: float, form: str = "backward", terms: str = "PID", tau: float = 0.1,
+        discretisation: str = "zoh") -> LinearController:
+    """A PID (or PI, PD: ``terms``) controller in one of the papers' discretisations.
+
+    Parameters
+    ----------
+    ts : float
+        Sampling time.
+    form : {"velocity", "filtered", "backward"}
+        ``velocity``: mvrft-d eq (1) of section 4, β = [1, 1/(1 − z⁻¹), 1 − z⁻¹];
+        ``filtered``: frit-rls section II, φ = disc([1, 1/s, s/(τs + 1)]) with ``discretisation``;
+        ``backward``: v-tiger eq (23), β = [1, t_s/(1 − z⁻¹), (1 − z⁻¹)/t_s].
+    terms : str
+        Which of P, I, D to include, e.g. ``"PI"``.
+    tau : float
+        Time constant of the approximate derivative (``filtered`` only).
+    discretisation : str
+        Discretisation of φ_c(s) (``filtered`` only).
+    """
+    terms = terms.upper()
+    if not terms or any(c not in _PID_TERMS for c in terms) or len(set(terms)) != len(terms):
+        raise ConfigError("terms", f"expected a combination of P, I, D, got {terms!r}")
+    one = DiscreteTF.gain(1.0, ts)
+    if form == "velocity":
+        table = {"P": one, "I": DiscreteTF([1.0], [1.0, -1.0], ts), "D": DiscreteTF([1.0, -1.0], [1.0], ts)}
+    elif form == "backward":
+        table = {"P": one, "I": DiscreteTF([ts], [1.0, -1.0], ts), "D": DiscreteTF([1 / ts, -1 / ts], [1.0], ts)}
+    elif form == "filtered":
+        if not tau > 0:
+            raise ConfigError("tau", f"derivative filter time constant must be positive, got {tau}")
+        table = {"P": one, "I": discretise(np.array([1.0]), np.array([1.0, 0.0]), ts, discretisation),
+                 "D": discretise(np.array([1.0, 0.0]), np.array([tau, 1.0]), ts, discretisation)}
+    else:
+        raise ConfigError("form", f"unknown PID form {form!r}; choose velocity, filtered or backward")
+    order = [c for c in "PID" if c in terms]
+    return LinearController(tuple(table[c] for c in order), tuple(_PID_TERMS[c] for c in order),
+                            kind=f"pid_{form}" if terms == "PID" else f"{terms.lower()}_{form}")
+
+
+def fir(ts: float, order: int = 2, prefix: str = "a") -> LinearController:
+    """FIR controller a₀ + a₁z⁻¹ + … + a_n z⁻ⁿ (``order`` + 1 parameters)."""
+    if not isinstance(order, int) or order < 0:
+        raise ConfigError("order", f"must be a non-negative whole number, got {order!r}")
+    return LinearController(tuple(DiscreteTF.delay(i, ts) for i in range(order + 1)),
+                            tuple(f"{prefix}{i}" for i in range(order + 1)), kind="fir")
+
+
+def basis(ts: float, basis: Sequence[Mapping[str, Any]], names: Sequence[str] | None = None,
+          discretisation: str = "zoh") -> LinearController:
+    """A controller from any list of transfer functions (each ``{num, den}`` or ``{num, den, ts}``)."""
+    if not basis:
+        raise ConfigError("basis", "give at least one transfer function")
+    tfs = tuple(tf_from_config(spec, ts, key=f"basis[{i}]", discretisation=discretisation)
+                for i, spec in enumerate(basis))
+    names = tuple(names) if names else tuple(f"theta{i}" for i in range(len(tfs)))
+    return LinearController(tfs, names, kind="basis")

@@ -1,0 +1,39 @@
+"""Errors that name the configuration key or file at fault.
+
+Every bad input in the toolkit ends as one line of the form ``<key>: <what is wrong>``, where the key
+is the dotted path of the offending config entry (``plant.num``, ``method.bounds.lb``) or the path of
+the offending file. Components raise :class:`ConfigError` with the key they know (``num``), and the
+pipeline prefixes the config group (``plant``) with :meth:`ConfigError.within`.
+"""
+
+from __future__ import annotations
+
+
+class ConfigError(ValueError):
+    """A configuration value, data file or data set that cannot be used.
+
+    Parameters
+    ----------
+    key : str
+        Dotted config key or file path that is at fault (may be empty).
+    message : str
+        What is wrong, in one line.
+    """
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        self.message = message
+        super().__init__(f"{key}: {message}" if key else message)
+
+    def within(self, prefix: str) -> "ConfigError":
+        """Return the same error with ``prefix`` prepended to its key."""
+        if not prefix:
+            return self
+        key = f"{prefix}.{self.key}" if self.key else prefix
+        err = ConfigError(key, self.message)
+        err.__cause__ = self.__cause__
+        return err
+
+
+class DataError(ConfigError):
+    """Data that a method cannot use (NaN, too short, not persistently exciting, ...)."""

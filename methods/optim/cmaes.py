@@ -1,0 +1,92 @@
+"""CMA-ES (the ``cma`` package) on a batch cost, searching in normalised coordinates.
+
+With finite bounds the search runs on z ∈ [0, 1]ⁿ, x = lb + (ub − lb) z, so one step size
+``sigma0`` suits parameters of very different scales (the M-VRFT-D box [400, 4, 2000, 90]).
+Each generation's population is evaluated in one call of the batch cost.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from methods.errors import ConfigError
+from methods.optim.base import Bounds, OptimResult, Optimiser, Progress, ProgressLog, finite_costs
+
+
+class CMAES(Optimiser):
+    """Covariance matrix adaptation evolution strategy.
+
+    Parameters
+    ----------
+    sigma0 : float
+        Initial step size, as a fraction of the box width (bounded) or absolute (unbounded).
+    popsize : int or None
+        Population per generation (None: cma's default 4 + 3 ln n).
+    max_iter : int
+        Largest number of generations.
+    tolfun : float
+        Stop when the cost range over recent generations falls below it.
+    seed : int
+        Seed; the same seed gives the same result.
+    """
+
+    name = "cmaes"
+
+    def __init__(self, sigma0: float = 0.3, popsize: int | None = None, max_iter: int = 500,
+                 tolfun: float = 1e-11, tolx: float = 1e-11, seed: int = 0):
+        super().__init__(seed)
+        if not sigma0 > 0:
+            raise ConfigError("sigma0", f"must be positive, got {sigma0}")
+        if popsize is not None and int(popsize) < 2:
+            raise ConfigError("popsize", f"must be at least 2, got {popsize}")
+        if int(max_iter) < 1:
+            raise ConfigError("max_iter", f"must be at least 1, got {max_iter}")
+        self.sigma0 = float(sigma0)
+        self.popsize = None if popsize is None else int(popsize)
+        self.max_iter = int(max_iter)
+        self.tolfun = float(tolfun)
+        self.tolx = float(tolx)
+
+    def minimize(self, cost, x0, bounds: Bounds | None, progress: Progress | None = None) -> OptimResult:
+        import cma
+
+        x0 = np.asarray(x0, dtype=float)
+        self.check_start(x0, bounds)
+        if bounds is not None and not bounds.finite:
+            raise ConfigError("method.bounds", "CMA-ES needs finite lb and ub for every parameter")
+        scaled = bounds is not None
+        if scaled:
+            width = bounds.ub - bounds.lb
+            width = np.where(width > 0, width, 1.0)
+            to_x = lambda z: bounds.lb + width * np.asarray(z)  # noqa: E731
+            z0 = (x0 - bounds.lb) / width
+            box = [[0.0] * x0.size, [1.0] * x0.size]
+        else:
+            to_x = lambda z: np.asarray(z)  # noqa: E731
+            z0, box = x0, None
+        # cma treats seed 0 as "use the clock": map every seed to a fixed positive integer.
+        seed = int(np.random.SeedSequence(self.seed).generate_state(1)[0] % (2**31 - 2)) + 1
+        opts = {"seed": seed, "maxiter": self.max_iter, "tolfun": self.tolfun, "tolx": self.tolx,
+                "verbose": -9, "verb_disp": 0, "verb_log": 0, "verb_filenameprefix": "",
+                "verb_time": False}
+        if box is not None:
+            opts["bounds"] = box
+        if self.popsize:
+            opts["popsize"] = self.popsize
+        es = cma.CMAEvolutionStrategy(z0.tolist(), self.sigma0, opts)
+        log = ProgressLog(progress, name=self.name)
+        best_x, best_f, n_evals = x0.copy(), float(finite_costs(cost(x0[None, :]))[0]), 1
+        while not es.stop():
+            zs = es.ask()
+            xs = to_x(np.array(zs))
+            f = finite_costs(cost(xs))
+            n_evals += f.size
+            es.tell(zs, f.tolist())
+            i = int(np.argmin(f))
+            if f[i] < best_f:
+                best_f, best_x = float(f[i]), xs[i].copy()
+            log(best_f)
+        history = log.done()
+        stop = ", ".join(f"{k}={v}" for k, v in es.stop().items())
+        return OptimResult(x=best_x, cost=best_f, n_evals=n_evals, history=history, n_iter=int(es.countiter),
+                           message=stop)

@@ -1,0 +1,64 @@
+"""The data of one experiment, as every stage after ``acquire`` sees it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from methods.errors import DataError
+
+
+@dataclass(frozen=True, eq=False)
+class Experiment:
+    """Sampled input/output data of one (possibly repeated) experiment.
+
+    Parameters
+    ----------
+    ts : float
+        Sampling time (s).
+    t, r, u, y : ndarray, shape (N,)
+        Time, reference, plant input and measured output.
+    y_iv : ndarray or None
+        Output of a second experiment with the same input and independent noise, for instruments.
+    meta : dict
+        Plant name, loop (closed/open), operating point, repeat count, source file, ...
+    """
+
+    ts: float
+    t: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    y_iv: np.ndarray | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = self.t.size
+        for name in ("r", "u", "y", "y_iv"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if v.ndim != 1 or v.size != n:
+                raise DataError(self.meta.get("source", name), f"column {name} has shape {v.shape}, expected ({n},)")
+            if not np.all(np.isfinite(v)):
+                bad = int(np.flatnonzero(~np.isfinite(v))[0])
+                raise DataError(self.meta.get("source", name), f"column {name} has a non-finite value at sample {bad}")
+
+    @property
+    def n(self) -> int:
+        return int(self.t.size)
+
+    def with_(self, **changes: Any) -> "Experiment":
+        """A copy with some fields replaced."""
+        return replace(self, **changes)
+
+    def to_frame(self):
+        """The data as a pandas DataFrame with columns t, r, u, y (and y_iv)."""
+        import pandas as pd
+
+        cols = {"t": self.t, "r": self.r, "u": self.u, "y": self.y}
+        if self.y_iv is not None:
+            cols["y_iv"] = self.y_iv
+        return pd.DataFrame(cols)

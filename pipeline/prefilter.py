@@ -1,0 +1,68 @@
+"""The prefilter stage: named steps that turn raw data into what a method consumes.
+
+A method's config lists its steps in ``method.prefilter``, each a name or ``{name: ..., <options>}``:
+
+* ``remove_offset``: subtract the operating point (the mean of the first ``samples`` samples of
+  r, u and y; the data must start in steady state);
+* ``lowpass``: the same causal Butterworth filter (``order``, ``cutoff_hz``) on r, u and y, which
+  keeps the input/output relation of a linear plant.
+
+Later methods add their own steps to :data:`STEPS` (time-synchronous averaging, periodic extension).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+from scipy import signal
+
+from methods.errors import ConfigError
+from pipeline.experiment import Experiment
+
+Step = Callable[..., Experiment]
+
+
+def remove_offset(exp: Experiment, samples: int = 1) -> Experiment:
+    """Subtract the operating point estimated from the first ``samples`` samples."""
+    if not isinstance(samples, int) or not 1 <= samples <= exp.n:
+        raise ConfigError("samples", f"must be a whole number in [1, {exp.n}], got {samples!r}")
+    ops = {k: float(np.mean(getattr(exp, k)[:samples])) for k in ("r", "u", "y")}
+    meta = dict(exp.meta, operating_point=ops)
+    y_iv = None if exp.y_iv is None else exp.y_iv - float(np.mean(exp.y_iv[:samples]))
+    return exp.with_(r=exp.r - ops["r"], u=exp.u - ops["u"], y=exp.y - ops["y"], y_iv=y_iv, meta=meta)
+
+
+def lowpass(exp: Experiment, cutoff_hz: float, order: int = 2) -> Experiment:
+    """Filter r, u, y (and y_iv) with one causal Butterworth low-pass filter."""
+    nyq = 0.5 / exp.ts
+    if not 0 < cutoff_hz < nyq:
+        raise ConfigError("cutoff_hz", f"must lie in (0, {nyq:g}) Hz, got {cutoff_hz}")
+    b, a = signal.butter(int(order), cutoff_hz / nyq)
+    f = lambda x: None if x is None else signal.lfilter(b, a, x)  # noqa: E731
+    return exp.with_(r=f(exp.r), u=f(exp.u), y=f(exp.y), y_iv=f(exp.y_iv))
+
+
+STEPS: dict[str, Step] = {"remove_offset": remove_offset, "lowpass": lowpass}
+
+
+def prefilter(exp: Experiment, steps: Sequence[Any] | None) -> Experiment:
+    """Apply the named steps in order."""
+    for i, spec in enumerate(steps or ()):
+        key = f"method.prefilter[{i}]"
+        if isinstance(spec, str):
+            name, options = spec, {}
+        elif isinstance(spec, Mapping) and "name" in spec:
+            options = {k: v for k, v in spec.items() if k != "name"}
+            name = spec["name"]
+        else:
+            raise ConfigError(key, f"expected a step name or {{name: ..., ...}}, got {spec!r}")
+        if name not in STEPS:
+            raise ConfigError(key, f"unknown prefilter step {name!r}; known: {', '.join(sorted(STEPS))}")
+        try:
+            exp = STEPS[name](exp, **options)
+        except ConfigError as err:
+            raise err.within(key) from None
+        except TypeError as err:
+            raise ConfigError(key, f"bad options for {name}: {err}") from None
+    return exp

@@ -1,0 +1,125 @@
+"""The record stage: ``summary.json``, data files, the tuned controller and plots in the job folder."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+SUMMARY = "summary.json"
+
+
+def _clean(v: Any) -> Any:
+    """numpy scalars → Python floats; non-finite floats → None (JSON has no NaN)."""
+    if isinstance(v, Mapping):
+        return {str(k): _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        f = float(v)
+        return f if math.isfinite(f) else None
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
+def summary(status: str, error: str | None, choices: Mapping[str, str], seed: int,
+            params: Mapping[str, float] | None = None, initial_params: Mapping[str, float] | None = None,
+            metrics: Mapping[str, float] | None = None, mlflow_run_id: str | None = None,
+            notes: list[str] | None = None) -> dict[str, Any]:
+    """The ``summary.json`` document (schema in DESIGN.md); metrics that are not finite are dropped."""
+    metrics = {k: float(v) for k, v in (metrics or {}).items() if v is not None and math.isfinite(float(v))}
+    return _clean({
+        "status": status, "error": error,
+        "plant": choices.get("plant"), "method": choices.get("method"), "data": choices.get("data"),
+        "optimiser": choices.get("optimiser"), "seed": int(seed),
+        "params": dict(params or {}), "initial_params": dict(initial_params or {}),
+        "metrics": metrics, "mlflow_run_id": mlflow_run_id, "notes": list(notes or []),
+    })
+
+
+def write_json(path: Path, doc: Mapping[str, Any]) -> Path:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(_clean(doc), indent=2, sort_keys=False) + "\n")
+    tmp.replace(path)
+    return path
+
+
+def write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> Path:
+    import pandas as pd
+
+    pd.DataFrame({k: np.asarray(v) for k, v in columns.items()}).to_csv(path, index=False, float_format="%.10g")
+    return path
+
+
+# -- plots ----------------------------------------------------------------------------------
+def _figure(rows: int):
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.6 * rows), sharex=True, squeeze=False)
+    return plt, fig, axes[:, 0]
+
+
+def plot_experiment(path: Path, t, r, u, y, title: str) -> Path:
+    """Initial experiment: r and y0 above, u0 below."""
+    plt, fig, ax = _figure(2)
+    ax[0].plot(t, r, "k--", lw=1, label="r")
+    ax[0].plot(t, y, lw=1.2, label="y0")
+    ax[0].set_ylabel("output")
+    ax[0].legend(loc="best")
+    ax[1].plot(t, u, lw=1.0, color="tab:red", label="u0")
+    ax[1].set_ylabel("input")
+    ax[1].set_xlabel("time [s]")
+    ax[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_validation(path: Path, t, r, y, u, y_model, y0=None, u0=None, title: str = "") -> Path:
+    """Validation: y against M·r (and the initial y0), and u."""
+    plt, fig, ax = _figure(2)
+    if y_model is not None:
+        ax[0].plot(t, y_model, "k--", lw=1.2, label="M r (target)")
+    else:
+        ax[0].plot(t, r, "k--", lw=1, label="r")
+    if y0 is not None:
+        ax[0].plot(t, y0, lw=0.9, alpha=0.6, color="tab:gray", label="y0 (initial)")
+    ax[0].plot(t, y, lw=1.2, color="tab:blue", label="y (tuned)")
+    ax[0].set_ylabel("output")
+    ax[0].legend(loc="best")
+    if u0 is not None:
+        ax[1].plot(t, u0, lw=0.9, alpha=0.6, color="tab:gray", label="u0 (initial)")
+    ax[1].plot(t, u, lw=1.0, color="tab:red", label="u (tuned)")
+    ax[1].set_ylabel("input")
+    ax[1].set_xlabel("time [s]")
+    ax[1].legend(loc="best")
+    ax[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_convergence(path: Path, history: np.ndarray, title: str = "") -> Path | None:
+    if history is None or np.size(history) < 2:
+        return None
+    plt, fig, ax = _figure(1)
+    h = np.asarray(history, dtype=float)
+    ax[0].semilogy(np.arange(1, h.size + 1), np.maximum(h, 1e-300))
+    ax[0].set_xlabel("iteration")
+    ax[0].set_ylabel("best cost")
+    ax[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

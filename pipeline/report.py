@@ -1,0 +1,147 @@
+"""Read runs back from MLflow into a pandas table.
+
+    python -m pipeline.report                       # every finished run, grouped by choices
+    python -m pipeline.report --sweep latest        # the jobs of the latest sweep
+    python -m pipeline.report --by plant method --csv table.csv
+
+Rows are grouped by the ``choice.<group>`` tags (mean over the runs of a group, e.g. seeds); columns
+are the run count, every metric and every tuned parameter. Paper-layout tables build on
+:func:`runs_frame` and :func:`table`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import pandas as pd
+
+from pipeline.tracking import DEFAULT_EXPERIMENT, PARENT_ENV, URI_ENV, resolve_uri  # noqa: F401
+
+
+def runs_frame(uri: str | None = None, experiment: str = DEFAULT_EXPERIMENT, sweep: str | None = None,
+               status: str | None = "FINISHED") -> pd.DataFrame:
+    """One row per job run: ``choice.*`` tags, ``metrics.*``, ``params.*`` and run info.
+
+    Parameters
+    ----------
+    uri : str, optional
+        Tracking URI (default: ``MLFLOW_TRACKING_URI`` or the embedded store under ./outputs).
+    sweep : str, optional
+        A parent run id, or ``latest`` for the most recent sweep: only its jobs.
+    status : str, optional
+        Keep runs with this status (None: all).
+    """
+    import mlflow
+
+    uri = uri or resolve_uri({}, os.getcwd())[0]
+    client = mlflow.tracking.MlflowClient(tracking_uri=uri)
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        raise SystemExit(f"error: no MLflow experiment {experiment!r} at {uri}")
+    mlflow.set_tracking_uri(uri)
+    df = mlflow.search_runs([exp.experiment_id], max_results=100000)
+    if df.empty:
+        return df
+    parent_col = "tags.mlflow.parentRunId"
+    is_parent = df["tags.sweep.overrides"].notna() if "tags.sweep.overrides" in df else pd.Series(False, index=df.index)
+    if sweep:
+        if sweep == "latest":
+            parents = df[is_parent].sort_values("start_time")
+            if parents.empty:
+                raise SystemExit("error: --sweep latest: there is no sweep in the store")
+            sweep = parents.iloc[-1]["run_id"]
+        if parent_col not in df:
+            return df.iloc[0:0]
+        df = df[df[parent_col] == sweep]
+    else:
+        df = df[~is_parent]
+    if status:
+        df = df[df["status"] == status]
+    return df.reset_index(drop=True)
+
+
+#: Metrics shown first, in this order; the others follow alphabetically, then the tuned parameters.
+FIRST = ("J", "J0", "J0_track", "overshoot_pct", "settling_time_s", "rise_time_s", "gain_margin_db",
+         "phase_margin_deg", "closed_loop_stable", "u_rms", "u_peak", "tune_time_s")
+PARAM_ORDER = ("KP", "KI", "KD")
+
+
+def ordered_columns(cols: Sequence[str]) -> list[str]:
+    """Headline metrics first, then other metrics, then ``param.*`` (KP, KI, KD first)."""
+    cols = [c for c in cols if c != "best_cost"]
+    params = [c for c in cols if c.startswith("param.")]
+    rest = [c for c in cols if c not in params]
+    head = [c for c in FIRST if c in rest]
+    tail = sorted(c for c in rest if c not in head)
+    rank = {f"param.{p}": i for i, p in enumerate(PARAM_ORDER)}
+    params.sort(key=lambda c: (rank.get(c, len(rank)), c))
+    return head + tail + params
+
+
+def table(df: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
+    """Group runs by choice tags; mean of every metric and tuned parameter, and the run count."""
+    if df.empty:
+        return pd.DataFrame()
+    choice_cols = [c for c in df.columns if c.startswith("tags.choice.")]
+    keys = [f"tags.choice.{b}" for b in by] if by else [c for c in choice_cols if df[c].nunique(dropna=True) > 1]
+    missing = [k for k in keys if k not in df.columns]
+    if missing:
+        raise SystemExit(f"error: --by: no such choice tag(s) {', '.join(m[12:] for m in missing)}")
+    metric_cols = [c for c in df.columns if c.startswith("metrics.")]
+    values = df[metric_cols].apply(pd.to_numeric, errors="coerce")
+    values.columns = [c[len("metrics."):] for c in metric_cols]
+    values = values.dropna(axis=1, how="all")
+    values = values[ordered_columns(values.columns)]
+    if not keys:
+        out = values.mean().to_frame().T
+        out.insert(0, "runs", len(df))
+        return out
+    grouped = pd.concat([df[keys].fillna("-").rename(columns=lambda c: c[len("tags.choice."):]), values], axis=1)
+    names = [k[len("tags.choice."):] for k in keys]
+    out = grouped.groupby(names, sort=True).mean(numeric_only=True)
+    out.insert(0, "runs", grouped.groupby(names, sort=True).size())
+    return out.reset_index()
+
+
+def to_markdown(df: pd.DataFrame, digits: int = 4) -> str:
+    """A GitHub-flavoured markdown table (no extra dependency)."""
+    if df.empty:
+        return "(no runs)"
+
+    def fmt(v) -> str:
+        if isinstance(v, float):
+            return "" if math.isnan(v) else f"{v:.{digits}g}"
+        return str(v)
+
+    cols = [str(c) for c in df.columns]
+    rows = [[fmt(v) for v in row] for row in df.itertuples(index=False)]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pipeline.report", description=__doc__.splitlines()[0])
+    ap.add_argument("--uri", help="tracking URI (default: $MLFLOW_TRACKING_URI or ./outputs/mlflow.db)")
+    ap.add_argument("--experiment", default=DEFAULT_EXPERIMENT)
+    ap.add_argument("--sweep", help="parent run id of a sweep, or 'latest'")
+    ap.add_argument("--by", nargs="*", help="choice groups to group by (default: those that vary)")
+    ap.add_argument("--all", action="store_true", help="include failed and running runs")
+    ap.add_argument("--csv", type=Path, help="write the table to this CSV file")
+    args = ap.parse_args(argv)
+    df = runs_frame(args.uri, args.experiment, args.sweep, status=None if args.all else "FINISHED")
+    out = table(df, args.by)
+    if args.csv:
+        out.to_csv(args.csv, index=False)
+        print(f"wrote {len(out)} rows to {args.csv}", file=sys.stderr)
+    print(to_markdown(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""Data sources: the reference (closed loop) or input (open loop) of the initial experiment.
+
+Each source is configured by one YAML file in ``conf/data/`` and builds its signal on the time grid
+of the plant with :meth:`Signal.generate`.
+
+>>> s = Step(amplitude=2.0, start=0.02, duration=0.05)
+>>> s.generate(0.01)[1]
+array([0., 0., 2., 2., 2.])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from methods.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Signal:
+    """Base of all data sources.
+
+    Parameters
+    ----------
+    amplitude : float
+        Amplitude of the signal (step height, sine amplitude, square half peak-to-peak, ...).
+    duration : float
+        Length of the experiment in seconds; N = round(duration / ts) samples.
+    start : float
+        Time before which the signal equals ``offset``.
+    offset : float
+        Constant added to the whole signal (an operating point).
+    """
+
+    amplitude: float = 1.0
+    duration: float = 10.0
+    start: float = 0.0
+    offset: float = 0.0
+    name = "signal"
+    #: True if a step-response metric (overshoot, settling time) applies to this reference.
+    is_step = False
+
+    def __post_init__(self) -> None:
+        for key in ("amplitude", "duration", "start", "offset"):
+            v = getattr(self, key)
+            if not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ConfigError(key, f"expected a finite number, got {v!r}")
+        if self.duration <= 0:
+            raise ConfigError("duration", f"must be positive, got {self.duration}")
+        if self.start < 0:
+            raise ConfigError("start", f"must be non-negative, got {self.start}")
+
+    def time(self, ts: float) -> np.ndarray:
+        n = int(round(self.duration / ts))
+        if n < 2:
+            raise ConfigError("duration", f"{self.duration} s is shorter than two samples of {ts} s")
+        return np.arange(n) * ts
+
+    def generate(self, ts: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return (t, signal) sampled at ``ts``."""
+        t = self.time(ts)
+        tau = t - self.start
+        on = tau >= -1e-9 * ts
+        return t, self.offset + np.where(on, self.shape(np.maximum(tau, 0.0), ts), 0.0)
+
+    def shape(self, tau: np.ndarray, ts: float) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Step(Signal):
+    """A step of height ``amplitude`` at ``start``."""
+
+    name = "step"
+    is_step = True
+
+    def shape(self, tau, ts):
+        return np.full(tau.shape, float(self.amplitude))
+
+
+def _positive(v, key):
+    if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+        raise ConfigError(key, f"must be a positive number, got {v!r}")
+
+
+@dataclass(frozen=True)
+class Sinusoid(Signal):
+    """``amplitude · sin(2π τ / period + phase)`` (phase in degrees)."""
+
+    period: float = 2.0
+    phase: float = 0.0
+    name = "sinusoid"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive(self.period, "period")
+
+    def shape(self, tau, ts):
+        return self.amplitude * np.sin(2 * np.pi * tau / self.period + np.deg2rad(self.phase))
+
+
+@dataclass(frozen=True)
+class Square(Signal):
+    """A square wave between ``+amplitude`` and ``-amplitude`` (``+`` first) of ``period``."""
+
+    period: float = 2.0
+    name = "square"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive(self.period, "period")
+
+    def shape(self, tau, ts):
+        # Count whole samples so that the edges do not jitter with floating-point time.
+        half = self.period / 2
+        k = np.floor(tau / half + 1e-9).astype(int)
+        return self.amplitude * np.where(k % 2 == 0, 1.0, -1.0)
+
+
+@dataclass(frozen=True)
+class PRBS(Signal):
+    """A pseudo-random binary sequence ±amplitude, held for ``hold`` samples, from ``seed``."""
+
+    hold: int = 1
+    seed: int = 0
+    name = "prbs"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.hold, int) or self.hold < 1:
+            raise ConfigError("hold", f"must be a positive whole number of samples, got {self.hold!r}")
+
+    def shape(self, tau, ts):
+        rng = np.random.default_rng(self.seed)
+        n_bits = tau.size // self.hold + 1
+        bits = rng.integers(0, 2, n_bits) * 2.0 - 1.0
+        return self.amplitude * np.repeat(bits, self.hold)[: tau.size]
+
+
+@dataclass(frozen=True)
+class WhiteNoise(Signal):
+    """Gaussian white noise of standard deviation ``amplitude``, from ``seed``."""
+
+    seed: int = 0
+    name = "white_noise"
+
+    def shape(self, tau, ts):
+        return self.amplitude * np.random.default_rng(self.seed).standard_normal(tau.size)

@@ -1,0 +1,164 @@
+"""MLflow tracking: one run per Hydra job, a parent run per multirun sweep.
+
+The store is embedded by default: ``sqlite:///<launch dir>/outputs/mlflow.db`` with artifacts under
+``<launch dir>/outputs/mlartifacts``, both absolute, resolved once at launch. ``MLFLOW_TRACKING_URI``
+(or ``tracking.uri``) points at a tracking server instead. The store and the experiment are created
+by :class:`MlflowCallback` in the launching process, before any worker starts, because parallel jobs
+that create a fresh SQLite store at once crash on schema creation. The parent run id of a sweep is
+handed to the jobs in the environment variable :data:`PARENT_ENV`.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from omegaconf import DictConfig, OmegaConf
+
+log = logging.getLogger(__name__)
+
+PARENT_ENV = "DDTUNE_MLFLOW_PARENT_RUN_ID"
+URI_ENV = "MLFLOW_TRACKING_URI"
+DEFAULT_EXPERIMENT = "ddtune"
+
+
+def resolve_uri(tracking: Mapping[str, Any] | None, launch_dir: str | Path) -> tuple[str, str | None]:
+    """Tracking URI and artifact root (None for a server, which has its own)."""
+    tracking = tracking or {}
+    env = os.environ.get(URI_ENV)
+    if env:
+        return env, None
+    if tracking.get("uri"):
+        return str(tracking["uri"]), None
+    root = Path(tracking.get("root") or Path(launch_dir) / "outputs").resolve()
+    return f"sqlite:///{root / 'mlflow.db'}", (root / "mlartifacts").as_uri()
+
+
+def _client(uri: str):
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=uri)
+
+
+def ensure_experiment(uri: str, name: str, artifact_root: str | None) -> str:
+    """Create the store (if embedded) and the experiment once; return the experiment id."""
+    if uri.startswith("sqlite:///"):
+        Path(uri[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+    client = _client(uri)
+    exp = client.get_experiment_by_name(name)
+    if exp is not None:
+        return exp.experiment_id
+    location = f"{artifact_root}/{name}" if artifact_root else None
+    try:
+        return client.create_experiment(name, artifact_location=location)
+    except Exception:  # created meanwhile by another process
+        exp = client.get_experiment_by_name(name)
+        if exp is None:
+            raise
+        return exp.experiment_id
+
+
+def flatten(cfg: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    """Dotted keys → string values (lists are kept whole, as their repr)."""
+    out: dict[str, str] = {}
+    for k, v in cfg.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            if not v:
+                out[key] = "{}"
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = str(v)[:6000]
+    return out
+
+
+class Tracker:
+    """The MLflow run of one job. Every call is best-effort: a tracking failure is logged, never
+    allowed to lose the job's result (which ``summary.json`` holds first)."""
+
+    def __init__(self, uri: str, experiment_id: str, run_name: str, tags: Mapping[str, str],
+                 parent_run_id: str | None = None):
+        from mlflow.entities import RunTag
+
+        self.uri = uri
+        self.client = _client(uri)
+        tags = dict(tags)
+        tags["mlflow.runName"] = run_name
+        if parent_run_id:
+            tags["mlflow.parentRunId"] = parent_run_id
+        run = _retry(lambda: self.client.create_run(experiment_id, run_name=run_name,
+                                                    tags={k: str(v) for k, v in tags.items()}))
+        self.run_id: str = run.info.run_id
+        self._tag = RunTag
+        self._pending_steps: list[tuple[str, float, int]] = []
+        self._last_flush = time.perf_counter()
+
+    # -- logging ------------------------------------------------------------------------------
+    def log_params(self, params: Mapping[str, str]) -> None:
+        from mlflow.entities import Param
+
+        items = [Param(k[:250], str(v)) for k, v in params.items()]
+        for i in range(0, len(items), 100):
+            _retry(lambda: self.client.log_batch(self.run_id, params=items[i:i + 100]))
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        items = [Metric(k, float(v), now, step) for k, v in metrics.items() if v is not None]
+        for i in range(0, len(items), 1000):
+            _retry(lambda: self.client.log_batch(self.run_id, metrics=items[i:i + 1000]))
+
+    def step_metric(self, key: str, value: float, step: int) -> None:
+        """Queue a step metric (e.g. best cost per iteration); flushed every few seconds."""
+        self._pending_steps.append((key, float(value), int(step)))
+        if time.perf_counter() - self._last_flush > 5.0:
+            self.flush()
+
+    def flush(self) -> None:
+        from mlflow.entities import Metric
+
+        if not self._pending_steps:
+            return
+        now = int(time.time() * 1000)
+        items = [Metric(k, v, now, s) for k, v, s in self._pending_steps]
+        self._pending_steps = []
+        self._last_flush = time.perf_counter()
+        for i in range(0, len(items), 1000):
+            _retry(lambda: self.client.log_batch(self.run_id, metrics=items[i:i + 1000]))
+
+    def set_tags(self, tags: Mapping[str, Any]) -> None:
+        items = [self._tag(k, str(v)[:5000]) for k, v in tags.items()]
+        _retry(lambda: self.client.log_batch(self.run_id, tags=items))
+
+    def log_artifacts(self, paths: Iterable[Path], folder: Path) -> None:
+        for p in paths:
+            if not p.exists():
+                continue
+            rel = p.parent.relative_to(folder).as_posix() if p.parent != folder else None
+            if p.is_dir():
+                self.client.log_artifacts(self.run_id, str(p), artifact_path=p.name if rel is None else f"{rel}/{p.name}")
+            else:
+                self.client.log_artifact(self.run_id, str(p), artifact_path=rel)
+
+    def finish(self, ok: bool) -> None:
+        self.flush()
+        _retry(lambda: self.client.set_terminated(self.run_id, status="FINISHED" if ok else "FAILED"))
+
+
+def _retry(fn, attempts: int = 5, wait: float = 0.2):
+    """Run ``fn``, retrying on SQLite lock contention between parallel jobs."""
+    for i in range(attempts):
+        try:
+            return fn()
+        except Exception as err:  # noqa: BLE001 - mlflow wraps sqlite errors in several types
+            if i == attempts - 1 or "locked" not in str(err).lower():
+                raise
+            time.sleep(wait * (2 ** i))
+
+
+def experiment_name(cfg: Mapping[str, Any]) -> str:
+    return str((cfg.get("tracking") or {}).get("experiment") or DEFAULT_EXPERIMENT)

@@ -1,0 +1,153 @@
+"""The validate stage: the closed loop with the tuned controller, and its figures.
+
+Metric names (DESIGN.md): ``J`` = Σ(y − M r)² of the validation run, ``J0`` the same for the initial
+closed-loop experiment, ``overshoot_pct``, ``settling_time_s`` (2 %), ``rise_time_s`` (10–90 %)
+from python-control's ``step_info`` when the reference is a step, ``gain_margin_db`` and
+``phase_margin_deg`` of the loop G·C and ``closed_loop_stable`` from the closed-loop poles (roots of
+the characteristic polynomial, never a sum of transfer-function objects), and the control effort
+``u_rms``, ``u_peak``. A figure that does not apply is absent, not zero.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from methods.base import TuningResult
+from methods.transfer import DiscreteTF
+from pipeline.experiment import Experiment
+from pipeline.loop import LoopData, closed_loop, closed_loop_poles
+from plants.base import Plant
+
+log = logging.getLogger(__name__)
+
+#: Offset of the validation run's noise seed from the initial experiment's (independent noise).
+VALIDATION_SEED_OFFSET = 1
+
+
+@dataclass(frozen=True, eq=False)
+class Validation:
+    """Metrics and signals of the validate stage."""
+
+    metrics: dict[str, float]
+    loop: LoopData | None
+    y_model: np.ndarray | None
+    notes: list[str] = field(default_factory=list)
+
+
+def tracking_cost(y: np.ndarray, r: np.ndarray, m: DiscreteTF | None) -> tuple[float | None, np.ndarray | None]:
+    """J = Σ (y − M r)² and M r (None when there is no reference model)."""
+    if m is None:
+        return None, None
+    yd = m.filter(r)
+    e = y - yd
+    if not np.all(np.isfinite(e)):
+        return None, yd
+    return float(e @ e), yd
+
+
+def step_metrics(t: np.ndarray, y: np.ndarray, start: float, baseline: float = 0.0) -> dict[str, float]:
+    """Overshoot, 2 % settling and 10–90 % rise time of a step response starting at ``start``."""
+    import control
+
+    k0 = int(np.searchsorted(t, start - 1e-12))
+    tt = t[k0:] - t[k0]
+    yy = y[k0:] - baseline
+    if tt.size < 3 or not np.all(np.isfinite(yy)):
+        return {}
+    tail = max(3, tt.size // 50)
+    final = float(np.mean(yy[-tail:]))
+    if abs(final) < 1e-12:
+        return {}
+    info = control.step_info(yy, timepts=tt, final_output=final)
+    out = {"overshoot_pct": float(info["Overshoot"]), "settling_time_s": float(info["SettlingTime"]),
+           "rise_time_s": float(info["RiseTime"])}
+    return {k: v for k, v in out.items() if np.isfinite(v)}
+
+
+def loop_metrics(g: DiscreteTF, c: DiscreteTF) -> dict[str, float]:
+    """Closed-loop stability and the gain/phase margins of the loop L = G C."""
+    import control
+
+    poles = closed_loop_poles(g, c)
+    rho = float(np.max(np.abs(poles))) if poles.size else 0.0
+    out = {"closed_loop_stable": float(rho < 1.0), "closed_loop_pole_radius": rho}
+    # The loop as one product of polynomials (no spurious poles from summing TF objects).
+    loop = g * c
+    lg = control.tf(loop.num_z, loop.den_z, g.ts)
+    with warnings.catch_warnings():
+        # python-control falls back from its polynomial to its frequency-response method on
+        # high-order loops and says so; the figures are still its own.
+        warnings.simplefilter("ignore", UserWarning)
+        gm, pm, *_ = control.stability_margins(lg)
+    if np.isfinite(gm) and gm > 0:
+        out["gain_margin_db"] = float(20 * np.log10(gm))
+    if np.isfinite(pm):
+        out["phase_margin_deg"] = float(pm)
+    return out
+
+
+def effort(u: np.ndarray) -> dict[str, float]:
+    if not np.all(np.isfinite(u)):
+        return {}
+    return {"u_rms": float(np.sqrt(np.mean(u ** 2))), "u_peak": float(np.max(np.abs(u)))}
+
+
+def initial_metrics(exp: Experiment, m: DiscreteTF | None) -> dict[str, float]:
+    """J0 (and J0_track = Σ(y0 − r)²) of a closed-loop initial experiment."""
+    if exp.meta.get("loop") != "closed":
+        return {}
+    out = {}
+    j0, _ = tracking_cost(exp.y, exp.r, m)
+    if j0 is not None:
+        out["J0"] = j0
+    e = exp.y - exp.r
+    out["J0_track"] = float(e @ e)
+    return out
+
+
+def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF | None,
+             reference: np.ndarray | None = None, seed: int | None = None,
+             is_step: bool | None = None, step_start: float | None = None, baseline: float = 0.0) -> Validation:
+    """Run the tuned loop on ``plant`` and compute its metrics.
+
+    Parameters
+    ----------
+    reference : ndarray, optional
+        Reference of the validation run (default: that of the initial experiment).
+    seed : int, optional
+        Noise seed of the validation run.
+    """
+    metrics = initial_metrics(exp, m)
+    metrics["tune_time_s"] = float(result.tune_time_s)
+    metrics.update(result.metrics)
+    notes: list[str] = []
+    c = result.controller_tf
+    if not plant.simulated:
+        notes.append("recorded data without a simulator: no closed-loop validation run; "
+                     "figures are those of the data and the tuning only")
+        return Validation(metrics=metrics, loop=None, y_model=None, notes=notes)
+    r = exp.r if reference is None else reference
+    data = closed_loop(plant, c, r, seed, compensator=result.extras.get("compensator"))
+    j, yd = tracking_cost(data.y, data.r, m)
+    if j is not None:
+        metrics["J"] = j
+    else:
+        notes.append("the tuned closed loop diverged in simulation: J is not defined")
+    if (exp.meta.get("is_step") if is_step is None else is_step):
+        start = exp.meta.get("step_start", 0.0) if step_start is None else step_start
+        metrics.update(step_metrics(exp.t, data.y, start, baseline))
+    metrics.update(effort(data.u))
+    g = plant.linear_model()
+    if g is not None:
+        metrics.update(loop_metrics(g, c))
+        if metrics.get("closed_loop_stable") == 0.0:
+            notes.append("the tuned closed loop is unstable (largest closed-loop pole radius "
+                         f"{metrics['closed_loop_pole_radius']:.6f}); its figures cover the simulated horizon only")
+        if not getattr(plant, "is_linear", True):
+            notes.append("margins and stability are those of the plant's linear part "
+                         "(saturation/quantisation/dead zone excluded)")
+    return Validation(metrics=metrics, loop=data, y_model=yd, notes=notes)

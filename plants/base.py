@@ -1,0 +1,76 @@
+"""The plant interface: a discrete-time system stepped one sample at a time.
+
+Order inside one sample (DESIGN.md): measure y(k) with :meth:`Plant.output`, compute u(k) from r(k)
+and y(k), apply it with :meth:`Plant.apply`. Plants are strictly proper, so y(k) never depends on
+u(k). Actuator limits, quantisation, dead zones, loads and measurement noise belong to the plant.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from methods.errors import ConfigError
+
+
+class Plant(ABC):
+    """A simulated plant.
+
+    Attributes
+    ----------
+    name : str
+        Short name used in summaries and tags.
+    sample_time : float
+        Sampling time in seconds.
+    """
+
+    name: str = "plant"
+    sample_time: float
+    #: True if the plant has a simulator (a recorded data set does not).
+    simulated: bool = True
+
+    @abstractmethod
+    def reset(self, seed: int | None = None) -> None:
+        """Return to the initial state; ``seed`` reseeds the measurement noise."""
+
+    @abstractmethod
+    def output(self) -> float:
+        """Measured output y(k) (with noise and sensor quantisation)."""
+
+    @abstractmethod
+    def apply(self, u: float) -> float:
+        """Apply u(k), advance to sample k+1, and return the input the actuator really applied."""
+
+    def is_open_loop_stable(self) -> bool:
+        """Whether an open-loop experiment stays bounded (override where known)."""
+        return True
+
+    def linear_model(self):
+        """The plant's linear discrete model (:class:`~methods.transfer.DiscreteTF`), or ``None``.
+
+        Validation uses it for margins and closed-loop stability where the loop is linear.
+        """
+        return None
+
+    # -- vectorised paths (overridden by linear plants) ----------------------------------------
+    def simulate_open_loop(self, u: np.ndarray, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Apply the input sequence ``u``; return (applied input, measured output)."""
+        self.reset(seed)
+        y = np.empty(u.size)
+        ua = np.empty(u.size)
+        for k in range(u.size):
+            y[k] = self.output()
+            ua[k] = self.apply(float(u[k]))
+        return ua, y
+
+
+def positive_time(value, key: str) -> float:
+    """Validate a sampling time or duration from config."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"expected a time in seconds, got {value!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise ConfigError(key, f"must be a positive number of seconds, got {value!r}")
+    return v

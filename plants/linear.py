@@ -1,0 +1,151 @@
+"""Linear plants: any transfer function, continuous (discretised) or discrete.
+
+The V-Tiger plants G1–G9 (eqs 13–21 of v-tiger-virtual-time-response.txt) are configurations of
+:class:`LinearPlant` in ``conf/plant/g1.yaml`` … ``g9.yaml``.
+
+>>> p = LinearPlant(num=[0.1], den=[1, -0.9], ts=0.01, sample_time=0.01)
+>>> u, y = p.simulate_open_loop(np.ones(3))
+>>> np.round(y, 3)
+array([0.  , 0.1 , 0.19])
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from methods.errors import ConfigError
+from methods.transfer import DiscreteTF, FilterState, tf_from_config
+from plants.base import Plant, positive_time
+
+
+class LinearPlant(Plant):
+    """A strictly proper linear plant with optional actuator and sensor effects.
+
+    Parameters
+    ----------
+    num, den : sequence of float
+        Transfer function in descending powers of s (``ts`` is None) or of z.
+    ts : float or None
+        Sampling time of a discrete ``num/den``; None for a continuous one.
+    sample_time : float
+        Sampling time of the loop (s). A continuous plant is discretised at it.
+    discretisation : str
+        How a continuous plant is discretised (``zoh`` is exact for a sampled-data loop).
+    noise_std : float
+        Standard deviation of white Gaussian noise added to the measured output.
+    seed : int or None
+        Seed of the noise; :meth:`reset` may override it per experiment.
+    input_limits : [lo, hi] or None
+        Actuator saturation applied to u before the plant.
+    input_quantum : float or None
+        Actuator resolution: the applied input is rounded to a multiple of it.
+    output_quantum : float or None
+        Sensor resolution: the measured output is rounded to a multiple of it.
+    name : str
+        Name used in summaries.
+    """
+
+    def __init__(self, num: Sequence[float], den: Sequence[float], ts: float | None = None,
+                 sample_time: float = 0.01, discretisation: str = "zoh", noise_std: float = 0.0,
+                 seed: int | None = 0, input_limits: Sequence[float] | None = None,
+                 input_quantum: float | None = None, output_quantum: float | None = None,
+                 name: str = "tf"):
+        self.name = str(name)
+        self.sample_time = positive_time(sample_time, "sample_time")
+        spec = {"num": num, "den": den, "ts": ts}
+        self.model: DiscreteTF = tf_from_config(spec, self.sample_time, key="", discretisation=discretisation)
+        if self.model.relative_degree < 1:
+            raise ConfigError("num", "the plant must be strictly proper (y(k) may not depend on u(k)); "
+                                     f"got {self.model!r}")
+        self.noise_std = _nonneg(noise_std, "noise_std")
+        self.seed = None if seed is None else int(seed)
+        self.input_limits = _limits(input_limits)
+        self.input_quantum = _quantum(input_quantum, "input_quantum")
+        self.output_quantum = _quantum(output_quantum, "output_quantum")
+        self._state = FilterState(self.model)
+        self.reset()
+
+    # -- Plant interface -------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        self._state.reset()
+        self._rng = np.random.default_rng(self.seed if seed is None else seed)
+
+    def output(self) -> float:
+        y = self._state.output
+        if self.noise_std:
+            y += self.noise_std * self._rng.standard_normal()
+        return self._quantise_output(y)
+
+    def apply(self, u: float) -> float:
+        ua = float(self.actuate(np.asarray(u)))
+        self._state.step(ua)
+        return ua
+
+    def is_open_loop_stable(self) -> bool:
+        return bool(np.all(np.abs(self.model.poles) <= 1.0 + 1e-9))
+
+    def linear_model(self) -> DiscreteTF:
+        return self.model
+
+    # -- static nonlinearities, vectorised -----------------------------------------------------
+    @property
+    def is_linear(self) -> bool:
+        """True when no saturation or quantisation acts: the loop can be solved by filtering."""
+        return self.input_limits is None and self.input_quantum is None and self.output_quantum is None
+
+    def actuate(self, u: np.ndarray) -> np.ndarray:
+        """The input the actuator applies for command ``u`` (saturation, then quantisation)."""
+        if self.input_limits is not None:
+            u = np.clip(u, *self.input_limits)
+        if self.input_quantum:
+            u = self.input_quantum * np.round(u / self.input_quantum)
+        return u
+
+    def _quantise_output(self, y):
+        if self.output_quantum:
+            return self.output_quantum * np.round(np.asarray(y) / self.output_quantum) if np.ndim(y) else \
+                float(self.output_quantum * np.round(y / self.output_quantum))
+        return y
+
+    def noise(self, n: int, seed: int | None = None) -> np.ndarray:
+        """The noise sequence :meth:`output` would add over ``n`` samples after ``reset(seed)``."""
+        if not self.noise_std:
+            return np.zeros(n)
+        rng = np.random.default_rng(self.seed if seed is None else seed)
+        return self.noise_std * rng.standard_normal(n)
+
+    def simulate_open_loop(self, u: np.ndarray, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        ua = self.actuate(np.asarray(u, dtype=float))
+        y = self.model.filter(ua) + self.noise(ua.size, seed)
+        self.reset(seed)
+        return ua, self._quantise_output(y)
+
+
+def _nonneg(value, key: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"expected a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0:
+        raise ConfigError(key, f"must be a non-negative number, got {value!r}")
+    return v
+
+
+def _quantum(value, key: str) -> float | None:
+    if value is None:
+        return None
+    v = _nonneg(value, key)
+    return v or None
+
+
+def _limits(value) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError("input_limits", f"expected [lo, hi], got {value!r}") from None
+    if not lo < hi:
+        raise ConfigError("input_limits", f"lower limit {lo} must be below upper limit {hi}")
+    return lo, hi

@@ -1,0 +1,104 @@
+"""Recorded data from a real machine as a first-class input (``plant=recorded``).
+
+The file is a CSV with a header and columns ``t, r, u, y`` (seconds, reference, plant input,
+measured output), one row per sample at a constant sampling time, and optionally ``y_iv``: the
+output of a second experiment with the same input and independent noise, used as instrument.
+There is no simulator behind it, so the validate stage reports only what the data can predict.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from methods.errors import ConfigError, DataError
+from pipeline.experiment import Experiment
+from plants.base import Plant
+
+REQUIRED = ("t", "r", "u", "y")
+
+
+class RecordedPlant(Plant):
+    """A recorded experiment read from ``path``.
+
+    Parameters
+    ----------
+    path : str
+        CSV file (columns t, r, u, y and optionally y_iv). Relative paths are taken from the
+        folder the pipeline was launched in.
+    name : str
+        Name used in summaries (default: the file's stem).
+    loop : str
+        How the data was taken: ``closed`` (with the initial controller) or ``open``.
+    """
+
+    simulated = False
+
+    def __init__(self, path: str, name: str | None = None, loop: str = "closed"):
+        if not path:
+            raise ConfigError("path", "no data file given (set plant.path=<file.csv>)")
+        self.path = Path(path)
+        self.name = name or self.path.stem
+        self.loop = loop
+        self.sample_time = float("nan")
+
+    def reset(self, seed: int | None = None) -> None:
+        raise TypeError("recorded data has no simulator")
+
+    output = apply = reset  # type: ignore[assignment]
+
+    def load(self, base_dir: Path | None = None) -> Experiment:
+        """Read and check the file; return it as an :class:`Experiment`.
+
+        Raises
+        ------
+        DataError
+            Naming the file for a missing, empty or malformed file, a missing column, NaN or inf,
+            mismatched column lengths, or a non-uniform or non-increasing time column.
+        """
+        import pandas as pd
+
+        path = self.path if self.path.is_absolute() or base_dir is None else base_dir / self.path
+        key = str(path)
+        if not path.is_file():
+            raise DataError(key, "data file not found")
+        try:
+            df = pd.read_csv(path, skipinitialspace=True)
+        except pd.errors.EmptyDataError:
+            raise DataError(key, "data file is empty") from None
+        except (pd.errors.ParserError, UnicodeDecodeError) as err:
+            raise DataError(key, f"malformed CSV: {str(err).splitlines()[0]}") from None
+        df.columns = [str(c).strip() for c in df.columns]
+        missing = [c for c in REQUIRED if c not in df.columns]
+        if missing:
+            raise DataError(key, f"missing column(s) {', '.join(missing)}; found {', '.join(df.columns) or 'none'}")
+        if len(df) < 2:
+            raise DataError(key, f"needs at least 2 samples, has {len(df)}")
+        cols = [c for c in (*REQUIRED, "y_iv") if c in df.columns]
+        arrays = {}
+        for c in cols:
+            values = pd.to_numeric(df[c], errors="coerce")
+            text_bad = values.isna() & df[c].notna()
+            if text_bad.any():
+                row = int(np.flatnonzero(text_bad.to_numpy())[0])
+                raise DataError(key, f"column {c} row {row + 2}: not a number ({df[c].iloc[row]!r})")
+            arrays[c] = values.to_numpy(dtype=float)
+        lengths = {c: int(np.flatnonzero(~np.isnan(v))[-1]) + 1 if np.any(~np.isnan(v)) else 0
+                   for c, v in arrays.items()}
+        if len(set(lengths.values())) > 1:
+            desc = ", ".join(f"{c}={n}" for c, n in lengths.items())
+            raise DataError(key, f"mismatched column lengths ({desc})")
+        for c, v in arrays.items():
+            bad = np.flatnonzero(~np.isfinite(v))
+            if bad.size:
+                raise DataError(key, f"column {c} row {bad[0] + 2}: {v[bad[0]]} (NaN or inf in data)")
+        t = arrays["t"]
+        dt = np.diff(t)
+        if np.any(dt <= 0):
+            raise DataError(key, f"time column t must increase; row {int(np.flatnonzero(dt <= 0)[0]) + 3} does not")
+        ts = float(np.median(dt))
+        if np.max(np.abs(dt - ts)) > 1e-6 * max(ts, 1e-12) + 1e-9:
+            raise DataError(key, f"time column t is not uniformly sampled (steps from {dt.min():g} to {dt.max():g} s)")
+        return Experiment(ts=ts, t=t - t[0], r=arrays["r"], u=arrays["u"], y=arrays["y"], y_iv=arrays.get("y_iv"),
+                          meta={"plant": self.name, "loop": self.loop, "source": key, "recorded": True})

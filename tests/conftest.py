@@ -1,0 +1,92 @@
+"""Shared fixtures: compose the real configs and run the real pipeline in-process or as a CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "conf"
+
+
+@pytest.fixture(scope="session")
+def store(tmp_path_factory) -> Path:
+    """One embedded MLflow store for the whole session (its schema is created once)."""
+    root = tmp_path_factory.mktemp("outputs")
+    from pipeline.tracking import ensure_experiment, resolve_uri
+
+    uri, artifacts = resolve_uri({"root": str(root)}, root)
+    ensure_experiment(uri, "ddtune", artifacts)
+    return root
+
+
+def compose(overrides=(), return_hydra_config=False):
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+        return hydra_compose("config", overrides=list(overrides), return_hydra_config=return_hydra_config)
+
+
+class Runner:
+    """Runs the pipeline's task function in this process, as Hydra would for one job."""
+
+    def __init__(self, store: Path, tmp_path: Path):
+        self.store = store
+        self.tmp_path = tmp_path
+        self.count = 0
+
+    def __call__(self, *overrides: str, expect_fail: bool = False):
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+        from omegaconf import OmegaConf, open_dict
+
+        from pipeline.run import run_job
+
+        self.count += 1
+        out_dir = self.tmp_path / f"job{self.count}"
+        cfg = compose([*overrides, f"tracking.root={self.store}"], return_hydra_config=True)
+        with open_dict(cfg):
+            cfg.hydra.runtime.output_dir = str(out_dir)
+            cfg.hydra.runtime.cwd = str(self.tmp_path)
+            cfg.hydra.mode = RunMode.RUN
+        HydraConfig.instance().set_config(cfg)
+        task = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+        env_uri = os.environ.pop("MLFLOW_TRACKING_URI", None)
+        try:
+            if expect_fail:
+                with pytest.raises(SystemExit) as exc:
+                    run_job(task)
+                assert exc.value.code == 1
+            else:
+                run_job(task)
+        finally:
+            if env_uri is not None:
+                os.environ["MLFLOW_TRACKING_URI"] = env_uri
+        doc = json.loads((out_dir / "summary.json").read_text())
+        return doc, out_dir
+
+    def mlflow_run(self, run_id: str):
+        from mlflow.tracking import MlflowClient
+
+        from pipeline.tracking import resolve_uri
+
+        return MlflowClient(resolve_uri({"root": str(self.store)}, self.store)[0]).get_run(run_id)
+
+
+@pytest.fixture
+def run(store, tmp_path) -> Runner:
+    return Runner(store, tmp_path)
+
+
+def cli(*args: str, cwd: Path, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -m pipeline ...`` as a user types it."""
+    full_env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    full_env.update(env or {})
+    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=full_env, capture_output=True, text=True,
+                          timeout=timeout)
