@@ -14,9 +14,9 @@ seed: 0
 
 acquire:
   loop: closed            # closed: initial controller in the loop; open: u = the data signal
-  # Gains of the initial controller (names of the controller group). Default: the Ziegler–Nichols
-  # PID of v-tiger eq (22), K(s) = 0.6 (1 + 1/(1.5708 s) + 0.3927 s).
-  initial_params: {KP: 0.6, KI: 0.381971, KD: 0.23562}
+  # Gains of the initial controller, named as in the controller group, e.g. {KP: 4, KI: 0.1, KD: 1}.
+  # null: the controller group's own initial_params (the Ziegler–Nichols PID of v-tiger eq (22)).
+  initial_params: null
 
 validate:
   reference: null         # a data-source config for the validation run; null: the experiment's own

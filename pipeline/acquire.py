@@ -23,7 +23,7 @@ IV_SEED_OFFSET = 7919
 
 def acquire(plant: Plant, source: Signal | None, controller: LinearController | None, theta0: np.ndarray | None,
             loop: str = "closed", seed: int | None = None, instrument: bool = False,
-            base_dir: Path | None = None) -> Experiment:
+            base_dir: Path | None = None, theta0_key: str = "acquire.initial_params") -> Experiment:
     """Run (or read) the initial experiment.
 
     Parameters
@@ -40,6 +40,8 @@ def acquire(plant: Plant, source: Signal | None, controller: LinearController | 
         Noise seed of the experiment (default: the plant's own).
     instrument : bool
         Also run a second experiment with the same input and independent noise (``y_iv``).
+    theta0_key : str
+        Config key of ``theta0``, named in errors.
     """
     if isinstance(plant, RecordedPlant):
         exp = plant.load(base_dir)
@@ -59,11 +61,12 @@ def acquire(plant: Plant, source: Signal | None, controller: LinearController | 
         data = open_loop(plant, sig, seed)
     else:
         if controller is None or theta0 is None:
-            raise ConfigError("acquire.initial_params", "a closed-loop experiment needs the initial controller's gains")
+            raise ConfigError(theta0_key, "a closed-loop experiment needs the initial controller's gains "
+                                          "(or acquire.loop=open)")
         data = closed_loop(plant, controller.tf(theta0), sig, seed)
         if not (np.all(np.isfinite(data.y)) and np.max(np.abs(data.y)) < 1e12):
-            raise ConfigError("acquire.initial_params", "the initial controller does not stabilise the plant "
-                                                        "(the initial experiment diverged)")
+            raise ConfigError(theta0_key, "the initial controller does not stabilise the plant "
+                                          "(the initial experiment diverged)")
     y_iv = None
     if instrument:
         if not plant.is_open_loop_stable():

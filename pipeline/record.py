@@ -53,7 +53,7 @@ def write_json(path: Path, doc: Mapping[str, Any]) -> Path:
 def write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> Path:
     import pandas as pd
 
-    pd.DataFrame({k: np.asarray(v) for k, v in columns.items()}).to_csv(path, index=False, float_format="%.10g")
+    pd.DataFrame({k: np.asarray(v) for k, v in columns.items()}).to_csv(path, index=False, float_format="%.17g")
     return path
 
 

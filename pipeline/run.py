@@ -65,10 +65,18 @@ def build(cfg: DictConfig) -> Components:
     """Instantiate the plant, data source, controller factory, method and optimiser."""
     plant = instantiate_group(cfg, "plant")
     source = instantiate_group(cfg, "data") if getattr(plant, "simulated", True) else None
-    factory = instantiate_group(cfg, "controller", _partial_=True)
+    factory = instantiate_group(_without(cfg, "controller", "initial_params"), "controller", _partial_=True)
     method = instantiate_group(cfg, "method")
     optimiser = instantiate_group(cfg, "optimiser")
     return Components(plant, source, factory, method, optimiser)
+
+
+def _without(cfg: DictConfig, group: str, key: str) -> DictConfig:
+    """``cfg`` with ``group.key`` removed (a config entry that is not a constructor argument)."""
+    node = OmegaConf.masked_copy(cfg, [group])
+    if key in node[group]:
+        node[group] = OmegaConf.masked_copy(node[group], [k for k in node[group] if k != key])
+    return node
 
 
 def make_controller(factory: Any, ts: float):
@@ -80,12 +88,18 @@ def make_controller(factory: Any, ts: float):
         raise ConfigError("controller", str(err)) from None
 
 
+def initial_params_key(cfg: DictConfig) -> str:
+    """Where θ0 comes from: ``acquire.initial_params``, else the controller group's ``initial_params``."""
+    return "acquire.initial_params" if cfg.acquire.get("initial_params") is not None else "controller.initial_params"
+
+
 def _initial_theta(cfg: DictConfig, controller) -> np.ndarray | None:
-    spec = cfg.acquire.get("initial_params")
+    key = initial_params_key(cfg)
+    spec = OmegaConf.select(cfg, key)
     if spec is None:
         return None
     spec = OmegaConf.to_container(spec, resolve=True) if OmegaConf.is_config(spec) else spec
-    return controller.check_theta(spec, key="acquire.initial_params")
+    return controller.check_theta(spec, key=key)
 
 
 def one_line(err: BaseException) -> str:
@@ -115,7 +129,8 @@ def execute(cfg: DictConfig, out_dir: Path, launch_dir: Path, progress=None) -> 
     controller = make_controller(comps.controller_factory, ts) if ts else None
     theta0 = _initial_theta(cfg, controller) if controller is not None else None
     exp = acquire(plant, comps.source, controller, theta0, loop=loop, seed=getattr(plant, "seed", seed),
-                  instrument=bool(getattr(comps.method, "requires_instrument", False)), base_dir=launch_dir)
+                  instrument=bool(getattr(comps.method, "requires_instrument", False)), base_dir=launch_dir,
+                  theta0_key=initial_params_key(cfg))
     if controller is None:
         controller = make_controller(comps.controller_factory, exp.ts)
         theta0 = _initial_theta(cfg, controller)
@@ -203,8 +218,10 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
     try:
         if state.get("controller") is not None and state.get("theta0") is not None:
             initial = state["controller"].named(state["theta0"])
-        elif cfg.acquire.get("initial_params") is not None:
-            initial = {k: float(v) for k, v in OmegaConf.to_container(cfg.acquire.initial_params).items()}
+        else:
+            spec = cfg.acquire.get("initial_params") or cfg.controller.get("initial_params")
+            if spec is not None:
+                initial = {k: float(v) for k, v in OmegaConf.to_container(spec, resolve=True).items()}
     except Exception:  # noqa: BLE001
         initial = {}
     doc = record.summary("failed" if error else "ok", error, choices, seed,

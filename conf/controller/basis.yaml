@@ -5,3 +5,4 @@ basis:
   - {num: [1.0], den: [1.0, 0.0]}
 names: null               # default theta0, theta1, ...
 discretisation: zoh
+initial_params: null

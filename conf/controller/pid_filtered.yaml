@@ -4,3 +4,5 @@ form: filtered
 terms: PID
 tau: 0.1
 discretisation: zoh
+# eq (22)'s ZN gains (the derivative is filtered with tau)
+initial_params: {KP: 0.6, KI: 0.381971, KD: 0.23562}

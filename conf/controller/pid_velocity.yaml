@@ -2,3 +2,5 @@
 _target_: methods.controllers.pid
 form: velocity
 terms: PID
+# eq (22)'s ZN gains in discrete units at ts = 0.01 s: KI*ts, KD/ts
+initial_params: {KP: 0.6, KI: 0.00381971, KD: 23.562}
