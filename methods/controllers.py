@@ -10,11 +10,12 @@ Presets give the PID of each paper in its own discretisation:
 * ``form="backward"``: v-tiger-virtual-time-response.txt eq (23), K(s) = K_p + K_i/s + K_d s with
   s = (1 − z⁻¹)/t_s.
 
+>>> import numpy as np
 >>> c = pid(ts=0.01, form="backward")
 >>> c.names
 ('KP', 'KI', 'KD')
 >>> tf = c.tf([0.6, 0.382, 0.2356])
->>> [round(v, 4) for v in tf.b]
+>>> np.round(tf.b, 4).tolist()
 [24.1638, -47.72, 23.56]
 """
 

@@ -10,8 +10,8 @@ result is stored as polynomials in ascending powers of z⁻¹ (``b``, ``a`` with
 >>> m = DiscreteTF.from_z([0.2], [1.0, -0.8], ts=0.01)
 >>> m.relative_degree
 1
->>> np.round(m.filter(np.ones(3)), 3)
-array([0.   , 0.2  , 0.36 ])
+>>> np.round(m.filter(np.ones(3)), 3).tolist()
+[0.0, 0.2, 0.36]
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ import numpy as np
 from methods.controllers import LinearController
 from methods.errors import ConfigError
 from pipeline.experiment import Experiment
-from pipeline.loop import closed_loop, open_loop
+from pipeline.loop import closed_loop, closed_loop_poles, open_loop
 from pipeline.signals import Signal
 from plants.base import Plant
 from plants.recorded import RecordedPlant
@@ -63,7 +63,15 @@ def acquire(plant: Plant, source: Signal | None, controller: LinearController | 
         if controller is None or theta0 is None:
             raise ConfigError(theta0_key, "a closed-loop experiment needs the initial controller's gains "
                                           "(or acquire.loop=open)")
-        data = closed_loop(plant, controller.tf(theta0), sig, seed)
+        c0 = controller.tf(theta0)
+        g = plant.linear_model()
+        if g is not None:
+            poles = closed_loop_poles(g, c0)
+            radius = float(np.max(np.abs(poles))) if poles.size else 0.0
+            if radius >= 1.0 + 1e-9:
+                raise ConfigError(theta0_key, "the initial controller does not stabilise the plant "
+                                              f"(closed-loop pole radius {radius:.4f})")
+        data = closed_loop(plant, c0, sig, seed)
         if not (np.all(np.isfinite(data.y)) and np.max(np.abs(data.y)) < 1e12):
             raise ConfigError(theta0_key, "the initial controller does not stabilise the plant "
                                           "(the initial experiment diverged)")

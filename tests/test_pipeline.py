@@ -108,10 +108,10 @@ def test_tf_plant_discrete_and_recorded_roundtrip(run, tmp_path):
     doc, out = run("plant=tf", "plant.num=[0.1]", "plant.den=[1,-0.9]", "plant.ts=0.01", "data=square",
                    "acquire.initial_params={KP:1,KI:1,KD:0}",
                    "data.period=2", "data.duration=6", "method.reference_model.num=[0.2]",
-                   "method.reference_model.den=[1,-0.8]", "+method.reference_model.ts=0.01")
+                   "method.reference_model.den=[1,-0.8]", "method.reference_model.ts=0.01")
     assert doc["status"] == "ok", doc["error"]
     rec, _ = run("plant=recorded", f"plant.path={out / 'experiment.csv'}", "method.reference_model.num=[0.2]",
-                 "method.reference_model.den=[1,-0.8]", "+method.reference_model.ts=0.01")
+                 "method.reference_model.den=[1,-0.8]", "method.reference_model.ts=0.01")
     assert rec["status"] == "ok", rec["error"]
     assert rec["params"] == pytest.approx(doc["params"], rel=1e-9, abs=1e-12)
     assert rec["metrics"]["J0"] == pytest.approx(doc["metrics"]["J0"], rel=1e-6)

@@ -3,6 +3,7 @@ _target_: methods.vrft.VRFT
 reference_model:          # M(s) = 1/(s + 1)^2, ZOH-discretised at the data's sampling time
   num: [1.0]
   den: [1.0, 2.0, 1.0]
+  ts: null                # null: continuous (s); seconds: discrete (z), e.g. num=[0.2] den=[1,-0.8] ts=0.01
   discretisation: zoh
   inverse: causal         # causal: refuse M with zeros outside the unit circle; noncausal: stable inverse
 filter: m1m               # none | m1m (= M(1-M)) | optimal (= (1-M) M W / sqrt(Phi_u)) | {num, den}

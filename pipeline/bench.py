@@ -1,0 +1,112 @@
+"""Benchmark figures (printed, never asserted in tests).
+
+    python -m pipeline.bench            # all figures
+    python -m pipeline.bench --quick    # skip the end-to-end subprocess timings
+
+Figures:
+
+* VRFT tune time at N = 2 000, 20 000 and 200 000 samples (G1, closed-loop step data, PID): the
+  cost must grow about linearly, so the time per sample is printed too;
+* the end-to-end wall time of ``python -m pipeline plant=g1 method=vrft`` (median of 3, with a warm
+  MLflow store) next to the bare import time of its dependency stack (hydra, numpy, scipy.signal,
+  python-control, pandas, matplotlib, the MLflow client and its SQL store); target ≤ 1.5×.
+
+Later issues append their figures to :data:`BENCHMARKS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable
+
+STACK = ("hydra, omegaconf, numpy, scipy.signal, control, pandas, matplotlib.pyplot, "
+         "mlflow.tracking, mlflow.store.tracking.sqlalchemy_store")
+
+
+def _best_of(fn: Callable[[], object], repeat: int = 5) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def vrft_scaling(sizes=(2_000, 20_000, 200_000)) -> list[tuple[str, str, str]]:
+    import numpy as np
+
+    from methods.controllers import pid
+    from methods.optim.least_squares import LeastSquares
+    from methods.vrft import VRFT
+    from pipeline.experiment import Experiment
+    from pipeline.loop import closed_loop
+    from plants.linear import LinearPlant
+
+    ts = 0.01
+    plant = LinearPlant([64.0], [1.0, 8.0, 24.0, 32.0, 16.0], sample_time=ts, noise_std=1e-3, seed=0)
+    ctrl = pid(ts)
+    method = VRFT({"num": [1.0], "den": [1.0, 2.0, 1.0]}, filter="m1m")
+    rows = []
+    times = []
+    for n in sizes:
+        r = np.where((np.arange(n) // 1500) % 2 == 0, 1.0, -1.0)
+        data = closed_loop(plant, ctrl.tf([0.6, 0.381971, 0.23562]), r, seed=0)
+        exp = Experiment(ts=ts, t=np.arange(n) * ts, r=r, u=data.u, y=data.y)
+        t = _best_of(lambda: method.tune(exp, ctrl, LeastSquares(), None), repeat=5 if n < 100_000 else 3)
+        times.append(t)
+        rows.append((f"VRFT tune, N = {n:,}", f"{t * 1e3:.2f} ms ({t / n * 1e9:.0f} ns/sample)", "≈ linear in N"))
+    rows.append((f"VRFT time growth, N = {sizes[-2]:,} → {sizes[-1]:,}", f"{times[-1] / times[-2]:.1f}×",
+                 f"≈ {sizes[-1] / sizes[-2]:.0f}× (linear)"))
+    return rows
+
+
+def _timed(cmd: list[str], cwd: Path) -> float:
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    elapsed = time.perf_counter() - t0
+    if res.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {res.stderr.strip().splitlines()[-1:]}")
+    return elapsed
+
+
+def end_to_end(repeat: int = 3) -> list[tuple[str, str, str]]:
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = Path(tmp)
+        run = [sys.executable, "-m", "pipeline", "plant=g1", "method=vrft"]
+        _timed(run, cwd)  # creates the store (schema migrations happen once per store)
+        runs = [_timed(run, cwd) for _ in range(repeat)]
+        imports = [_timed([sys.executable, "-c", f"import {STACK}"], cwd) for _ in range(repeat)]
+    e2e, imp = statistics.median(runs), statistics.median(imports)
+    return [("`python -m pipeline plant=g1 method=vrft` wall time", f"{e2e:.2f} s", ""),
+            ("bare import of the dependency stack", f"{imp:.2f} s", ""),
+            ("end-to-end / import", f"{e2e / imp:.2f}×", "≤ 1.5×")]
+
+
+BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
+    ("vrft", vrft_scaling, False),
+    ("end_to_end", end_to_end, True),
+]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pipeline.bench", description="print benchmark figures")
+    ap.add_argument("--quick", action="store_true", help="skip the subprocess (end-to-end) figures")
+    ap.add_argument("--only", nargs="*", help=f"run only these: {', '.join(b[0] for b in BENCHMARKS)}")
+    args = ap.parse_args(argv)
+    print("| figure | value | target |\n|---|---|---|")
+    for name, fn, slow in BENCHMARKS:
+        if (args.only and name not in args.only) or (args.quick and slow):
+            continue
+        for row in fn():
+            print("| " + " | ".join(row) + " |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
