@@ -1,12 +1,11 @@
 # One run: plant + data source + controller + method + optimiser, composed by Hydra.
 #   python -m pipeline plant=g1 method=vrft
 #   python -m pipeline -m plant=g1,g2,g3 method=vrft          (sweep; add hydra/launcher=joblib)
+# Each plant config picks its natural data source and controller, each method its optimiser; any of
+# them is overridden from the command line (data=..., controller=..., optimiser=...).
 defaults:
   - plant: g1
-  - data: step
-  - controller: pid
   - method: vrft
-  - optimiser: least_squares
   - _self_
 
 # Feeds every seed (plant noise, broadband data, optimiser) unless a group sets its own.

@@ -130,16 +130,34 @@ class VRFT(Method):
         return {"phi": phi, "target": u, "instruments": z, "r_bar": r_bar, "e_bar": e_bar}
 
     def tune(self, data, controller, optimiser, theta0, progress=None) -> TuningResult:
+        """Least squares in closed form, or J_V minimised by a population optimiser within bounds."""
         t0 = time.perf_counter()
-        if not isinstance(optimiser, LeastSquares):
-            raise ConfigError("optimiser", f"VRFT is solved in closed form; use optimiser=least_squares "
-                                           f"(got {getattr(optimiser, 'name', optimiser)!r})")
         reg = self.regression(data, controller)
         bounds = Bounds.from_config(self.bounds, controller.names, key="method.bounds")
-        res = optimiser.solve(reg["phi"], reg["target"], controller.names, instruments=reg["instruments"],
-                              bounds=bounds, progress=progress, data_key=data.meta.get("source", "data"))
+        data_key = data.meta.get("source", "data")
+        if isinstance(optimiser, LeastSquares):
+            res = optimiser.solve(reg["phi"], reg["target"], controller.names, instruments=reg["instruments"],
+                                  bounds=bounds, progress=progress, data_key=data_key)
+        else:
+            if reg["instruments"] is not None:
+                raise ConfigError("method.instrument", "instrumental variables need optimiser=least_squares")
+            LeastSquares().check_excitation(reg["phi"], controller.names, data_key)
+            res = optimiser.minimize(self.batch_cost(reg["phi"], reg["target"]), np.asarray(theta0, dtype=float),
+                                     bounds, progress=progress)
         elapsed = time.perf_counter() - t0
         return TuningResult(method=self.name, controller=controller, theta=res.x, names=controller.names,
                             cost=res.cost, history=res.history, n_evals=res.n_evals, tune_time_s=elapsed,
                             metrics={"J_V": res.cost},
                             extras={"r_bar": reg["r_bar"], "e_bar": reg["e_bar"], "message": res.message})
+
+    @staticmethod
+    def batch_cost(phi: np.ndarray, target: np.ndarray):
+        """J_V(θ) = ‖t − Φθ‖²/N for a population Θ (P, n), from the normal-equation terms."""
+        n = target.size
+        g, h, c = phi.T @ phi, phi.T @ target, float(target @ target)
+
+        def cost(theta: np.ndarray) -> np.ndarray:
+            theta = np.atleast_2d(theta)
+            return (c - 2 * theta @ h + np.einsum("pi,ij,pj->p", theta, g, theta)) / n
+
+        return cost

@@ -147,3 +147,14 @@ class WhiteNoise(Signal):
 
     def shape(self, tau, ts):
         return self.amplitude * np.random.default_rng(self.seed).standard_normal(tau.size)
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """Placeholder source of ``data=recorded``: the experiment is read from ``plant.path``."""
+
+    name = "recorded"
+    is_step = False
+
+    def generate(self, ts: float):
+        raise ConfigError("data", "data=recorded needs plant=recorded (the data come from plant.path)")

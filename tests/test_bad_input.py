@@ -44,7 +44,8 @@ CASES = {
     "bad prefilter step": (["method.prefilter=[smooth]"], "method.prefilter[0]: unknown prefilter step"),
     "negative duration": (["data.duration=-1"], "data.duration: must be positive"),
     "bad saturation": (["plant.input_limits=[1,-1]"], "plant.input_limits: lower limit"),
-    "least squares for a nonlinear cost": (["optimiser=cmaes"], "optimiser: VRFT is solved in closed form"),
+    "half-open bounds for CMA-ES": (["optimiser=cmaes", "method.bounds={lb:{KP:0}}"],
+                                    "method.bounds: CMA-ES needs finite lb and ub"),
     "destabilising initial controller": (["acquire.initial_params={KP:50,KI:0,KD:0}"],
                                          "acquire.initial_params: the initial controller does not stabilise"),
 }

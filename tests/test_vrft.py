@@ -235,3 +235,20 @@ def test_bounded_least_squares_respects_bounds():
         experiment(u, y, ts), c, LeastSquares(), None)
     assert res.theta[0] <= ub["KP"] + 1e-12 and np.all(res.theta >= -1e-12)
     assert res.cost > free.cost
+
+
+def test_population_optimiser_finds_the_bounded_least_squares_solution():
+    """VRFT's J_V minimised by CMA-ES within bounds equals the bounded least-squares solution."""
+    from methods.optim.base import Bounds
+    from methods.optim.cmaes import CMAES
+
+    ts = 0.01
+    u = np.random.default_rng(0).normal(size=800)
+    y = DiscreteTF.from_z([0.1], [1, -0.9], ts).filter(u)
+    c = pid(ts, form="velocity")
+    m = {"num": [0.2], "den": [1, -0.8], "ts": ts}
+    bounds = {"lb": [0, 0, 0], "ub": [1.0, 1.0, 1.0]}
+    exact = VRFT(m, bounds=bounds).tune(experiment(u, y, ts), c, LeastSquares(), None)
+    cma = VRFT(m, bounds=bounds).tune(experiment(u, y, ts), c, CMAES(seed=0), np.array([0.5, 0.5, 0.5]))
+    np.testing.assert_allclose(cma.theta, exact.theta, atol=1e-5)
+    assert cma.cost == pytest.approx(exact.cost, rel=1e-8)

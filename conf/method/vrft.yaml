@@ -1,4 +1,7 @@
 # Standard VRFT (section 2 of mvrft-d-deadzone-usm.txt): least squares on L u = C(theta) L ebar.
+defaults:
+  - /optimiser@_global_.optimiser: least_squares
+
 _target_: methods.vrft.VRFT
 reference_model:          # M(s) = 1/(s + 1)^2, ZOH-discretised at the data's sampling time
   num: [1.0]

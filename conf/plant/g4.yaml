@@ -1,5 +1,9 @@
 # G4(s) = 2.57/(s(1+0.1625s)^5): eq (16) of v-tiger-virtual-time-response.txt,
 # ZOH-discretised at the sampling time. Noise, saturation and quantisation are off by default.
+defaults:
+  - /data@_global_.data: step             # the V-Tiger experiment: a step with the ZN PID
+  - /controller@_global_.controller: pid
+
 _target_: plants.linear.LinearPlant
 name: g4
 num: [2.57]

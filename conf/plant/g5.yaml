@@ -1,5 +1,9 @@
 # G5(s) = 44.45/((1+17.12s)(1+0.1657s)^5): eq (17) of v-tiger-virtual-time-response.txt,
 # ZOH-discretised at the sampling time. Noise, saturation and quantisation are off by default.
+defaults:
+  - /data@_global_.data: step             # the V-Tiger experiment: a step with the ZN PID
+  - /controller@_global_.controller: pid
+
 _target_: plants.linear.LinearPlant
 name: g5
 num: [44.45]

@@ -1,5 +1,9 @@
 # G6(s) = 10.422/((1+3.848s)(1+0.17687s)^5): eq (18) of v-tiger-virtual-time-response.txt,
 # ZOH-discretised at the sampling time. Noise, saturation and quantisation are off by default.
+defaults:
+  - /data@_global_.data: step             # the V-Tiger experiment: a step with the ZN PID
+  - /controller@_global_.controller: pid
+
 _target_: plants.linear.LinearPlant
 name: g6
 num: [10.422]

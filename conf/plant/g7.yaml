@@ -1,5 +1,9 @@
 # G7(s) = 3.625/((1+1.0925s)(1+0.2114s)^5): eq (19) of v-tiger-virtual-time-response.txt,
 # ZOH-discretised at the sampling time. Noise, saturation and quantisation are off by default.
+defaults:
+  - /data@_global_.data: step             # the V-Tiger experiment: a step with the ZN PID
+  - /controller@_global_.controller: pid
+
 _target_: plants.linear.LinearPlant
 name: g7
 num: [3.625]

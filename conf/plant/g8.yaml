@@ -1,5 +1,9 @@
 # G8(s) = 2.4/((1+0.3735s)(1+0.27315s)^5): eq (20) of v-tiger-virtual-time-response.txt,
 # ZOH-discretised at the sampling time. Noise, saturation and quantisation are off by default.
+defaults:
+  - /data@_global_.data: step             # the V-Tiger experiment: a step with the ZN PID
+  - /controller@_global_.controller: pid
+
 _target_: plants.linear.LinearPlant
 name: g8
 num: [2.4]
