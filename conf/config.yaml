@@ -1,12 +1,16 @@
 # One run: plant + data source + controller + method + optimiser, composed by Hydra.
+#   python -m pipeline                                         (Case 1 of mvrft-d: M-VRFT-D on the loaded USM)
 #   python -m pipeline plant=g1 method=vrft
 #   python -m pipeline -m plant=g1,g2,g3 method=vrft          (sweep; add hydra/launcher=joblib)
+#   python -m pipeline -m experiment=table1                    (a paper's table as one sweep)
 # Each plant config picks its natural data source and controller, each method its optimiser; any of
 # them is overridden from the command line (data=..., controller=..., optimiser=...).
 defaults:
-  - plant: g1
-  - method: vrft
+  - plant: usm_load
+  - method: mvrft_d
   - _self_
+  - experiment: null      # paper presets (conf/experiment/), e.g. experiment=table1
+  - case: null            # the cases of a preset (conf/case/), set by its sweep
 
 # Feeds every seed (plant noise, broadband data, optimiser) unless a group sets its own.
 seed: 0

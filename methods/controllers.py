@@ -27,6 +27,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from methods.errors import ConfigError
+from methods.optim.base import Bounds
 from methods.transfer import DiscreteTF, discretise, tf_from_config
 
 
@@ -42,11 +43,15 @@ class LinearController:
         One name per parameter, as they appear in ``summary.json``.
     kind : str
         Name of the parameterisation (``pid_velocity``, ``fir``, ...).
+    bounds : Bounds, optional
+        The gain box of this controller (``controller.bounds``); a method's own ``method.bounds``
+        take precedence.
     """
 
     basis: tuple[DiscreteTF, ...]
     names: tuple[str, ...]
     kind: str = "basis"
+    bounds: Bounds | None = None
 
     def __post_init__(self) -> None:
         if len(self.basis) == 0:
@@ -158,7 +163,7 @@ _PID_TERMS = {"P": "KP", "I": "KI", "D": "KD"}
 
 
 def pid(ts: float, form: str = "backward", terms: str = "PID", tau: float = 0.1,
-        discretisation: str = "zoh") -> LinearController:
+        discretisation: str = "zoh", bounds: Mapping[str, Any] | None = None) -> LinearController:
     """A PID (or PI, PD: ``terms``) controller in one of the papers' discretisations.
 
     Parameters
@@ -175,6 +180,8 @@ def pid(ts: float, form: str = "backward", terms: str = "PID", tau: float = 0.1,
         Time constant of the approximate derivative (``filtered`` only).
     discretisation : str
         Discretisation of φ_c(s) (``filtered`` only).
+    bounds : mapping, optional
+        ``{lb, ub}`` box on the gains (lists or name→value maps).
     """
     terms = terms.upper()
     if not terms or any(c not in _PID_TERMS for c in terms) or len(set(terms)) != len(terms):
@@ -192,24 +199,27 @@ def pid(ts: float, form: str = "backward", terms: str = "PID", tau: float = 0.1,
     else:
         raise ConfigError("form", f"unknown PID form {form!r}; choose velocity, filtered or backward")
     order = [c for c in "PID" if c in terms]
-    return LinearController(tuple(table[c] for c in order), tuple(_PID_TERMS[c] for c in order),
-                            kind=f"pid_{form}" if terms == "PID" else f"{terms.lower()}_{form}")
+    names = tuple(_PID_TERMS[c] for c in order)
+    return LinearController(tuple(table[c] for c in order), names,
+                            kind=f"pid_{form}" if terms == "PID" else f"{terms.lower()}_{form}",
+                            bounds=Bounds.from_config(bounds, names))
 
 
-def fir(ts: float, order: int = 2, prefix: str = "a") -> LinearController:
+def fir(ts: float, order: int = 2, prefix: str = "a", bounds: Mapping[str, Any] | None = None) -> LinearController:
     """FIR controller a₀ + a₁z⁻¹ + … + a_n z⁻ⁿ (``order`` + 1 parameters)."""
     if not isinstance(order, int) or order < 0:
         raise ConfigError("order", f"must be a non-negative whole number, got {order!r}")
-    return LinearController(tuple(DiscreteTF.delay(i, ts) for i in range(order + 1)),
-                            tuple(f"{prefix}{i}" for i in range(order + 1)), kind="fir")
+    names = tuple(f"{prefix}{i}" for i in range(order + 1))
+    return LinearController(tuple(DiscreteTF.delay(i, ts) for i in range(order + 1)), names, kind="fir",
+                            bounds=Bounds.from_config(bounds, names))
 
 
 def basis(ts: float, basis: Sequence[Mapping[str, Any]], names: Sequence[str] | None = None,
-          discretisation: str = "zoh") -> LinearController:
+          discretisation: str = "zoh", bounds: Mapping[str, Any] | None = None) -> LinearController:
     """A controller from any list of transfer functions (each ``{num, den}`` or ``{num, den, ts}``)."""
     if not basis:
         raise ConfigError("basis", "give at least one transfer function")
     tfs = tuple(tf_from_config(spec, ts, key=f"basis[{i}]", discretisation=discretisation)
                 for i, spec in enumerate(basis))
     names = tuple(names) if names else tuple(f"theta{i}" for i in range(len(tfs)))
-    return LinearController(tfs, names, kind="basis")
+    return LinearController(tfs, names, kind="basis", bounds=Bounds.from_config(bounds, names))

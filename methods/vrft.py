@@ -77,7 +77,8 @@ class VRFT(Method):
     ar_order : int
         Order of the AR model of u used to estimate Φ_u for the ``optimal`` filter.
     bounds : mapping, optional
-        ``{lb, ub}`` on the controller parameters (bounded least squares).
+        ``{lb, ub}`` on the controller parameters (bounded least squares); None: the controller's
+        own ``controller.bounds``.
     prefilter : list, optional
         Prefilter steps run on the data before tuning (see :mod:`pipeline.prefilter`).
     """
@@ -133,7 +134,8 @@ class VRFT(Method):
         """Least squares in closed form, or J_V minimised by a population optimiser within bounds."""
         t0 = time.perf_counter()
         reg = self.regression(data, controller)
-        bounds = Bounds.from_config(self.bounds, controller.names, key="method.bounds")
+        bounds = Bounds.from_config(self.bounds, controller.names, key="method.bounds") if self.bounds is not None \
+            else controller.bounds
         data_key = data.meta.get("source", "data")
         if isinstance(optimiser, LeastSquares):
             res = optimiser.solve(reg["phi"], reg["target"], controller.names, instruments=reg["instruments"],

@@ -41,6 +41,9 @@ class Runner:
         self.tmp_path = tmp_path
         self.count = 0
 
+    #: Groups the spine tests pin unless a test chooses them (the app's default is the USM Case 1).
+    PINNED = ("plant=g1", "method=vrft")
+
     def __call__(self, *overrides: str, expect_fail: bool = False):
         from hydra.core.hydra_config import HydraConfig
         from hydra.types import RunMode
@@ -50,7 +53,8 @@ class Runner:
 
         self.count += 1
         out_dir = self.tmp_path / f"job{self.count}"
-        cfg = compose([*overrides, f"tracking.root={self.store}"], return_hydra_config=True)
+        pinned = [p for p in self.PINNED if not any(o.startswith(p.split("=")[0] + "=") for o in overrides)]
+        cfg = compose([*pinned, *overrides, f"tracking.root={self.store}"], return_hydra_config=True)
         with open_dict(cfg):
             cfg.hydra.runtime.output_dir = str(out_dir)
             cfg.hydra.runtime.cwd = str(self.tmp_path)

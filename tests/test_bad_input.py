@@ -94,13 +94,13 @@ def test_cli_unknown_option_and_one_line_error(tmp_path):
     res = cli("pipeline", "plant=g42", cwd=tmp_path)
     assert res.returncode != 0
     assert "plant" in res.stderr and "g42" in res.stderr
-    res = cli("pipeline", "plant=tf", "plant.num=[x]", "data.duration=2", cwd=tmp_path)
+    res = cli("pipeline", "plant=tf", "method=vrft", "plant.num=[x]", "data.duration=2", cwd=tmp_path)
     assert res.returncode == 1
     assert res.stderr.strip().splitlines()[-1] == "error: plant.num: expected a list of numbers, got ['x']"
 
 
 def test_cli_sweep_with_a_failing_job_exits_nonzero_and_keeps_the_others(tmp_path):
-    res = cli("pipeline", "-m", "plant.sample_time=0.01,-1", "data.duration=3", cwd=tmp_path)
+    res = cli("pipeline", "-m", "plant=g1", "method=vrft", "plant.sample_time=0.01,-1", "data.duration=3", cwd=tmp_path)
     assert res.returncode == 1
     assert "plant.sample_time: must be a positive number of seconds" in res.stderr
     assert "1 job(s) of the sweep failed" in res.stderr

@@ -96,6 +96,8 @@ def test_controller_groups(run, controller, names):
     args = [f"controller={controller}", "plant=g2", "data.duration=15"]
     if controller == "pi":
         args.append("acquire.initial_params={KP:0.4,KI:0.2}")
+    if controller == "pid_velocity":  # eq (22)'s ZN gains in discrete units at ts = 0.01 s
+        args += ["acquire.initial_params={KP:0.6,KI:0.00381971,KD:23.562}", "controller.bounds=null"]
     if controller == "fir":
         args += ["acquire.loop=open", "data=prbs"]
     doc, _ = run(*args)
@@ -155,7 +157,7 @@ def test_report_table_from_mlflow(run):
 
 def test_cli_sweep_joblib_logs_every_job_nested(tmp_path):
     """A 3-job sweep on 2 joblib workers: all jobs logged, nested under one parent, report reads them."""
-    res = cli("pipeline", "-m", "plant=g1,g2,g3", "data.duration=10", "hydra/launcher=joblib",
+    res = cli("pipeline", "-m", "plant=g1,g2,g3", "method=vrft", "data.duration=10", "hydra/launcher=joblib",
               "hydra.launcher.n_jobs=2", cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     summaries = sorted(tmp_path.glob("outputs/multirun/*/*/*/summary.json"))

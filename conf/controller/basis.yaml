@@ -6,3 +6,4 @@ basis:
 names: null               # default theta0, theta1, ...
 discretisation: zoh
 initial_params: null
+bounds: null                  # {lb, ub} gain box used by the methods unless method.bounds is set

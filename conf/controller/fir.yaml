@@ -3,3 +3,4 @@ _target_: methods.controllers.fir
 order: 2
 prefix: a
 initial_params: null          # give a0.. for a closed-loop experiment, or use acquire.loop=open
+bounds: null                  # {lb, ub} gain box used by the methods unless method.bounds is set

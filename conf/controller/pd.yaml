@@ -2,3 +2,4 @@ _target_: methods.controllers.pid
 form: backward
 terms: PD
 initial_params: {KP: 0.3, KD: 0.1}
+bounds: null                  # {lb, ub} gain box used by the methods unless method.bounds is set

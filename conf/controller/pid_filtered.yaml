@@ -6,3 +6,4 @@ tau: 0.1
 discretisation: zoh
 # eq (22)'s ZN gains (the derivative is filtered with tau)
 initial_params: {KP: 0.6, KI: 0.381971, KD: 0.23562}
+bounds: null                  # {lb, ub} gain box used by the methods unless method.bounds is set

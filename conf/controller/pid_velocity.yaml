@@ -1,6 +1,8 @@
-# Velocity-form PID of mvrft-d section 4: [KP(1-z^-1) + KI + KD(1-z^-1)^2] / (1-z^-1).
+# Velocity-form PID of mvrft-d section 4: [KP(1-z^-1) + KI + KD(1-z^-1)^2] / (1-z^-1), discrete gains.
 _target_: methods.controllers.pid
 form: velocity
 terms: PID
-# eq (22)'s ZN gains in discrete units at ts = 0.01 s: KI*ts, KD/ts
-initial_params: {KP: 0.6, KI: 0.00381971, KD: 23.562}
+# theta_0 of Case 1 (mvrft-d section 5.1)
+initial_params: {KP: 4.0, KI: 0.1, KD: 1.0}
+# The search box x_lb, x_ub of section 5.1 (PID part); null: unbounded
+bounds: {lb: [0.0, 0.0, 0.0], ub: [400.0, 4.0, 2000.0]}

@@ -1,7 +1,8 @@
+# Defaults: Case 1 of mvrft-d-deadzone-usm.txt (15° amplitude, 2 s period, N = 2000 at 1 ms).
 _target_: pipeline.signals.Sinusoid
-amplitude: 1.0
+amplitude: 15.0
 period: 2.0
 phase: 0.0                # degrees
 start: 0.0
-duration: 10.0
+duration: 2.0
 offset: 0.0

@@ -1,0 +1,224 @@
+"""Ultrasonic motor (USM) position loop: the Canon UA60 set-up of mvrft-d-deadzone-usm.txt.
+
+Signal path, sampled at 1 ms (section 5 of the paper):
+
+    u (phase difference, deg) ─► limit ±90°, steps of 180/128 = 1.40625° ─► dead zone D_a(u)
+      ─► speed lag  T v' = K_v·D(u) − v ─► angle θ = ∫ v ─► encoder (counts) ─► y (deg)
+
+The ideal structure (dead zone + linear G) is what M-VRFT-D assumes; with it alone the method fits
+the plant exactly and J falls to ≈ 0.2, far below the hardware's 82 (Table 1, Case 1). A real USM
+is not that plant. The defaults add what the hardware has and the method cannot represent, each a
+parameter with its value's reason:
+
+* ``dead_zone_pos`` / ``dead_zone_neg`` 19.0° / 21.0° unloaded: the measured dead-zone curve of the
+  paper's Figure 4 is not symmetric about zero; the compensator D̂_a is. Mean 20°, as the reference
+  prototype that reproduced the paper's initial experiment (J0¹ ≈ 8150 in Case 1) found.
+* ``load_dead_zone`` +10°: the 0.1 N·m brake widens the dead zone to ≈ 30° (Figure 4), and
+  ``load_speed_gain`` 0.85 lowers the slope of the speed curve beyond it.
+* ``friction_ripple`` 0.06 with ``ripple_period_deg`` 40°: the stator–rotor friction, hence the
+  dead zone, varies with angle (±6 %, one period per 40° of shaft angle), so no single â is right
+  everywhere.
+* ``speed_limit`` 120 deg/s: the speed curve bends over (v = v_max·tanh(K_v·D/v_max)) instead of
+  growing linearly with the phase difference.
+* ``encoder_resolution`` 0.01°/count and ``encoder_noise_std`` 0.003°: quantisation and jitter of
+  the measured angle; M⁻¹ amplifies both by ≈ 130 (Case 1) to ≈ 10³ (Case 3) at high frequency.
+
+With these the figures are of the hardware's order (README, "Table 1"). ``ideal=True`` switches all
+of them off (symmetric dead zone, no ripple, linear speed curve, exact angle) for tests that need the
+ideal class.
+
+The load is on for ``plant=usm_load`` (``load: true``) and off for ``plant=usm``; a
+``load_schedule`` (list of [t_on, t_off] in seconds) switches it during a run, for online tuning.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from methods.errors import ConfigError
+from plants.base import Plant, positive_time
+
+
+def check_schedule(schedule: Sequence[Sequence[float]] | None, key: str = "load_schedule") -> tuple[tuple[float, float], ...]:
+    """Validate a list of [t_on, t_off] intervals: non-negative, increasing, not overlapping."""
+    if not schedule:
+        return ()
+    out = []
+    for i, item in enumerate(schedule):
+        try:
+            on, off = (float(v) for v in item)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key}[{i}]", f"expected [t_on, t_off] in seconds, got {item!r}") from None
+        if on < 0 or off < 0:
+            raise ConfigError(f"{key}[{i}]", f"times must be non-negative, got [{on}, {off}]")
+        if not off > on:
+            raise ConfigError(f"{key}[{i}]", f"t_off must be after t_on, got [{on}, {off}]")
+        out.append((on, off))
+    out.sort()
+    for (a0, a1), (b0, b1) in zip(out, out[1:]):
+        if b0 < a1:
+            raise ConfigError(key, f"intervals [{a0}, {a1}] and [{b0}, {b1}] overlap")
+    return tuple(out)
+
+
+class UltrasonicMotor(Plant):
+    """Simulated USM with phase-difference input and encoder output (parameters in the module doc)."""
+
+    def __init__(self, name: str = "usm", sample_time: float = 1e-3, load: bool = False,
+                 load_schedule: Sequence[Sequence[float]] | None = None,
+                 input_limit: float = 90.0, input_quantum: float = 180.0 / 128,
+                 dead_zone_pos: float = 19.0, dead_zone_neg: float = 21.0, load_dead_zone: float = 10.0,
+                 speed_gain: float = 3.5, load_speed_gain: float = 0.85, time_constant: float = 0.004,
+                 speed_limit: float | None = 200.0, friction_ripple: float = 0.05, ripple_period_deg: float = 40.0,
+                 encoder_resolution: float | None = 0.036, encoder_noise_std: float = 0.0,
+                 stiction: float = 0.2, stick_speed: float = 5.0, input_delay: int = 1, speed_ripple: float = 0.0,
+                 resonance_hz: float | None = 100.0, resonance_damping: float = 0.1,
+                 seed: int | None = 0, ideal: bool = False):
+        self.name = str(name)
+        self.sample_time = positive_time(sample_time, "sample_time")
+        self.load = bool(load)
+        self.load_schedule = check_schedule(load_schedule)
+        self.input_limit = _positive(input_limit, "input_limit")
+        self.input_quantum = None if not input_quantum else _positive(input_quantum, "input_quantum")
+        self.dead_zone_pos = _nonneg(dead_zone_pos, "dead_zone_pos")
+        self.dead_zone_neg = _nonneg(dead_zone_neg, "dead_zone_neg")
+        self.load_dead_zone = _nonneg(load_dead_zone, "load_dead_zone")
+        self.speed_gain = _positive(speed_gain, "speed_gain")
+        self.load_speed_gain = _positive(load_speed_gain, "load_speed_gain")
+        self.time_constant = positive_time(time_constant, "time_constant")
+        self.speed_limit = None if speed_limit is None else _positive(speed_limit, "speed_limit")
+        self.friction_ripple = _nonneg(friction_ripple, "friction_ripple")
+        if self.friction_ripple >= 1:
+            raise ConfigError("friction_ripple", f"must be below 1 (a fraction of the dead zone), got {friction_ripple}")
+        self.ripple_period_deg = _positive(ripple_period_deg, "ripple_period_deg")
+        self.encoder_resolution = None if not encoder_resolution else _positive(encoder_resolution, "encoder_resolution")
+        self.encoder_noise_std = _nonneg(encoder_noise_std, "encoder_noise_std")
+        self.speed_ripple = _nonneg(speed_ripple, "speed_ripple")
+        if self.speed_ripple >= 1:
+            raise ConfigError("speed_ripple", f"must be below 1 (a fraction of the speed), got {speed_ripple}")
+        self.resonance_hz = None if not resonance_hz else _positive(resonance_hz, "resonance_hz")
+        self.resonance_damping = _positive(resonance_damping, "resonance_damping")
+        self.stiction = _nonneg(stiction, "stiction")
+        self.stick_speed = _nonneg(stick_speed, "stick_speed")
+        if not isinstance(input_delay, int) or input_delay < 0:
+            raise ConfigError("input_delay", f"must be a whole number of samples >= 0, got {input_delay!r}")
+        self.input_delay = input_delay
+        self.seed = None if seed is None else int(seed)
+        self.ideal = bool(ideal)
+        if self.ideal:
+            mean = 0.5 * (self.dead_zone_pos + self.dead_zone_neg)
+            self.dead_zone_pos = self.dead_zone_neg = mean
+            self.friction_ripple = 0.0
+            self.speed_limit = None
+            self.encoder_resolution = None
+            self.encoder_noise_std = 0.0
+            self.stiction = 0.0
+            self.speed_ripple = 0.0
+            self.input_delay = 0
+            self.resonance_hz = None
+        self._alpha = math.exp(-self.sample_time / self.time_constant)
+        self._coupling = None
+        if self.resonance_hz:
+            from methods.transfer import FilterState, discretise
+
+            wn = 2 * math.pi * self.resonance_hz
+            zeta = self.resonance_damping
+            self._coupling = FilterState(discretise(np.array([wn * wn]), np.array([1.0, 2 * zeta * wn, wn * wn]),
+                                                    self.sample_time, "zoh"))
+        self.reset()
+
+    # -- what the methods may be told about (for tests and docs) ---------------------------------
+    def effective_dead_zone(self, loaded: bool | None = None) -> float:
+        """Mean of the two dead-zone widths with or without the load (the â a method should find)."""
+        loaded = self.load if loaded is None else loaded
+        return 0.5 * (self.dead_zone_pos + self.dead_zone_neg) + (self.load_dead_zone if loaded else 0.0)
+
+    def linear_model(self):
+        """The USM is not linear (dead zone): no margins are computed."""
+        return None
+
+    # -- Plant interface -------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        self._k = 0
+        self._theta = 0.0
+        self._v = 0.0
+        self._pending = [0.0] * self.input_delay
+        if self._coupling is not None:
+            self._coupling.reset()
+        self._rng = np.random.default_rng(self.seed if seed is None else seed)
+
+    def loaded(self, t: float) -> bool:
+        if self.load_schedule:
+            return any(on <= t < off for on, off in self.load_schedule)
+        return self.load
+
+    def output(self) -> float:
+        # the encoder sits behind the shaft coupling's resonance, if any (strictly proper: state only)
+        y = self._theta if self._coupling is None else self._coupling.output
+        if self.encoder_noise_std:
+            y += self.encoder_noise_std * self._rng.standard_normal()
+        if self.encoder_resolution:
+            y = self.encoder_resolution * round(y / self.encoder_resolution)
+        return y
+
+    def actuate(self, u: float) -> float:
+        """The phase difference the driver applies: limited to ±input_limit, in steps of input_quantum."""
+        u = min(max(u, -self.input_limit), self.input_limit)
+        if self.input_quantum:
+            u = self.input_quantum * round(u / self.input_quantum)
+        return u
+
+    def apply(self, u: float) -> float:
+        ua = self.actuate(float(u))
+        if self.input_delay:
+            self._pending.append(ua)
+            u_now = self._pending.pop(0)
+        else:
+            u_now = ua
+        t = self._k * self.sample_time
+        loaded = self.loaded(t)
+        phase = math.sin(2 * math.pi * self._theta / self.ripple_period_deg)
+        ripple = 1.0 + self.friction_ripple * phase
+        extra = self.load_dead_zone if loaded else 0.0
+        if self.stiction and abs(self._v) < self.stick_speed:
+            ripple *= 1.0 + self.stiction  # breaking away from rest needs more than keeping moving
+        if u_now > 0:
+            drive = max(u_now - (self.dead_zone_pos + extra) * ripple, 0.0)
+        else:
+            drive = min(u_now + (self.dead_zone_neg + extra) * ripple, 0.0)
+        v_ss = self.speed_gain * (self.load_speed_gain if loaded else 1.0) * drive
+        if self.speed_ripple:
+            v_ss *= 1.0 + self.speed_ripple * math.cos(2 * math.pi * self._theta / self.ripple_period_deg)
+        if self.speed_limit:
+            v_ss = self.speed_limit * math.tanh(v_ss / self.speed_limit)
+        # exact ZOH solution of T v' = v_ss − v over one sample, and of θ' = v
+        dv = self._v - v_ss
+        self._theta += v_ss * self.sample_time + dv * self.time_constant * (1.0 - self._alpha)
+        self._v = v_ss + dv * self._alpha
+        if self._coupling is not None:
+            self._coupling.step(self._theta)
+        self._k += 1
+        return ua
+
+
+def _positive(v, key) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"expected a number, got {v!r}") from None
+    if not math.isfinite(x) or x <= 0:
+        raise ConfigError(key, f"must be positive, got {v!r}")
+    return x
+
+
+def _nonneg(v, key) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"expected a number, got {v!r}") from None
+    if not math.isfinite(x) or x < 0:
+        raise ConfigError(key, f"must be non-negative, got {v!r}")
+    return x
