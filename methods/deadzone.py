@@ -24,7 +24,7 @@ def dead_zone(u: np.ndarray, a) -> np.ndarray:
     """D_a(u), broadcasting ``u`` against ``a``."""
     u = np.asarray(u, dtype=float)
     a = np.asarray(a, dtype=float)
-    return np.sign(u) * np.maximum(np.abs(u) - a, 0.0)
+    return np.sign(u) * np.maximum(np.abs(u) - a, 0.0) + 0.0  # + 0.0 turns -0.0 into 0.0
 
 
 def compensate(u_hat: np.ndarray, a) -> np.ndarray:
