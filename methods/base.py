@@ -73,6 +73,9 @@ class TuningResult:
         out["method"] = self.method
         out["params"] = self.params
         out["cost"] = float(self.cost)
+        comp = self.extras.get("compensator")
+        if comp is not None and hasattr(comp, "to_dict"):
+            out["compensator"] = comp.to_dict()
         return out
 
 

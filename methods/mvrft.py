@@ -50,6 +50,11 @@ def stable_polynomials(p: np.ndarray, margin: float = 0.0) -> np.ndarray:
     if m == 0:
         return ok
     q = p[:, 1:] / np.where(ok, p[:, 0], 1.0)[:, None]
+    if m == 1:
+        return ok & (np.abs(q[:, 0]) < 1.0 - margin)
+    if m == 2 and margin == 0.0:
+        # Jury's conditions for z² + q₁z + q₂: |q₂| < 1 and |q₁| < 1 + q₂
+        return ok & (np.abs(q[:, 1]) < 1.0) & (np.abs(q[:, 0]) < 1.0 + q[:, 1])
     comp = np.zeros((p.shape[0], m, m))
     comp[:, 0, :] = -q
     if m > 1:

@@ -3,6 +3,7 @@
     python -m pipeline.report                       # every finished run, grouped by choices
     python -m pipeline.report --sweep latest        # the jobs of the latest sweep
     python -m pipeline.report --by plant method --csv table.csv
+    python -m pipeline.report table1 --sweep latest   # a paper's layout (pipeline.paper_tables)
 
 Rows are grouped by the ``choice.<group>`` tags (mean over the runs of a group, e.g. seeds); columns
 are the run count, every metric and every tuned parameter. Paper-layout tables build on
@@ -88,10 +89,13 @@ def table(df: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
     if df.empty:
         return pd.DataFrame()
     choice_cols = [c for c in df.columns if c.startswith("tags.choice.")]
-    keys = [f"tags.choice.{b}" for b in by] if by else [c for c in choice_cols if df[c].nunique(dropna=True) > 1]
-    missing = [k for k in keys if k not in df.columns]
+    if by:  # a config group (choice tag) or any config key (param), e.g. method.filter
+        keys = [f"tags.choice.{b}" if f"tags.choice.{b}" in df.columns else f"params.{b}" for b in by]
+    else:
+        keys = [c for c in choice_cols if df[c].nunique(dropna=True) > 1]
+    missing = [k.split(".", 1)[1] for k in keys if k not in df.columns]
     if missing:
-        raise SystemExit(f"error: --by: no such choice tag(s) {', '.join(m[12:] for m in missing)}")
+        raise SystemExit(f"error: --by: no config group or key {', '.join(missing)} in the runs")
     metric_cols = [c for c in df.columns if c.startswith("metrics.")]
     values = df[metric_cols].apply(pd.to_numeric, errors="coerce")
     values.columns = [c[len("metrics."):] for c in metric_cols]
@@ -101,8 +105,8 @@ def table(df: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
         out = values.mean().to_frame().T
         out.insert(0, "runs", len(df))
         return out
-    grouped = pd.concat([df[keys].fillna("-").rename(columns=lambda c: c[len("tags.choice."):]), values], axis=1)
-    names = [k[len("tags.choice."):] for k in keys]
+    names = [k.split(".", 2)[-1] if k.startswith("tags.choice.") else k[len("params."):] for k in keys]
+    grouped = pd.concat([df[keys].fillna("-").set_axis(names, axis=1), values], axis=1)
     out = grouped.groupby(names, sort=True).mean(numeric_only=True)
     out.insert(0, "runs", grouped.groupby(names, sort=True).size())
     return out.reset_index()
@@ -127,6 +131,8 @@ def to_markdown(df: pd.DataFrame, digits: int = 4) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pipeline.report", description=__doc__.splitlines()[0])
+    ap.add_argument("layout", nargs="?", default="runs",
+                    help="runs (default: grouped by choices) or a paper layout: table1")
     ap.add_argument("--uri", help="tracking URI (default: $MLFLOW_TRACKING_URI or ./outputs/mlflow.db)")
     ap.add_argument("--experiment", default=DEFAULT_EXPERIMENT)
     ap.add_argument("--sweep", help="parent run id of a sweep, or 'latest'")
@@ -135,11 +141,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--csv", type=Path, help="write the table to this CSV file")
     args = ap.parse_args(argv)
     df = runs_frame(args.uri, args.experiment, args.sweep, status=None if args.all else "FINISHED")
-    out = table(df, args.by)
-    if args.csv:
-        out.to_csv(args.csv, index=False)
-        print(f"wrote {len(out)} rows to {args.csv}", file=sys.stderr)
-    print(to_markdown(out))
+    if args.layout != "runs":
+        from pipeline.paper_tables import LAYOUTS
+
+        if args.layout not in LAYOUTS:
+            raise SystemExit(f"error: unknown layout {args.layout!r}; choose runs or {', '.join(LAYOUTS)}")
+        tables = LAYOUTS[args.layout](df)
+    else:
+        tables = (table(df, args.by),)
+    for i, out in enumerate(tables):
+        if args.csv:
+            path = args.csv if i == 0 else args.csv.with_name(f"{args.csv.stem}_{i + 1}{args.csv.suffix}")
+            out.to_csv(path, index=False)
+            print(f"wrote {len(out)} rows to {path}", file=sys.stderr)
+        print(to_markdown(out) + "\n")
     return 0
 
 

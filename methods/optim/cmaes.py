@@ -1,7 +1,9 @@
 """CMA-ES (the ``cma`` package) on a batch cost, searching in normalised coordinates.
 
-With finite bounds the search runs on z ∈ [0, 1]ⁿ, x = lb + (ub − lb) z, so one step size
-``sigma0`` suits parameters of very different scales (the M-VRFT-D box [400, 4, 2000, 90]).
+With finite bounds the search runs on normalised coordinates z, x = lb + (ub − lb)·fold(z), where
+fold reflects z into [0, 1]ⁿ, so one step size ``sigma0`` suits parameters of very different scales
+(the M-VRFT-D box [400, 4, 2000, 90]) and every evaluated point lies in the box. The folding is done
+here, vectorised over the population, rather than by cma's per-candidate bound transformation.
 Each generation's population is evaluated in one call of the batch cost.
 """
 
@@ -58,19 +60,22 @@ class CMAES(Optimiser):
         if scaled:
             width = bounds.ub - bounds.lb
             width = np.where(width > 0, width, 1.0)
-            to_x = lambda z: bounds.lb + width * np.asarray(z)  # noqa: E731
+
+            def to_x(z):
+                # z ∈ ℝⁿ folded into [0, 1]ⁿ by reflection at the faces (vectorised over the
+                # population), then scaled to the box: every evaluated point lies inside the bounds.
+                r = np.mod(np.asarray(z), 2.0)
+                return bounds.lb + width * np.where(r > 1.0, 2.0 - r, r)
+
             z0 = (x0 - bounds.lb) / width
-            box = [[0.0] * x0.size, [1.0] * x0.size]
         else:
             to_x = lambda z: np.asarray(z)  # noqa: E731
-            z0, box = x0, None
+            z0 = x0
         # cma treats seed 0 as "use the clock": map every seed to a fixed positive integer.
         seed = int(np.random.SeedSequence(self.seed).generate_state(1)[0] % (2**31 - 2)) + 1
         opts = {"seed": seed, "maxiter": self.max_iter, "tolfun": self.tolfun, "tolx": self.tolx,
                 "verbose": -9, "verb_disp": 0, "verb_log": 0, "verb_filenameprefix": "",
                 "verb_time": False}
-        if box is not None:
-            opts["bounds"] = box
         if self.popsize:
             opts["popsize"] = self.popsize
         es = cma.CMAEvolutionStrategy(z0.tolist(), self.sigma0, opts)
