@@ -11,6 +11,9 @@ Figures:
   MLflow store) next to the bare import time of its dependency stack (hydra, numpy, scipy.signal,
   python-control, pandas, matplotlib, the MLflow client and its SQL store); target ≤ 1.5×.
 
+* the M-VRFT-D tune stage of Table 1's Case 1 (target ≤ 0.1 s; the paper: 41.8 s in MATLAB) and the
+  whole Table-1 sweep with the joblib launcher on 2 workers (target ≤ 30 s).
+
 Later issues append their figures to :data:`BENCHMARKS`.
 """
 
@@ -58,7 +61,7 @@ def vrft_scaling(sizes=(2_000, 20_000, 200_000)) -> list[tuple[str, str, str]]:
         r = np.where((np.arange(n) // 1500) % 2 == 0, 1.0, -1.0)
         data = closed_loop(plant, ctrl.tf([0.6, 0.381971, 0.23562]), r, seed=0)
         exp = Experiment(ts=ts, t=np.arange(n) * ts, r=r, u=data.u, y=data.y)
-        t = _best_of(lambda: method.tune(exp, ctrl, LeastSquares(), None), repeat=5 if n < 100_000 else 3)
+        t = _best_of(lambda: method.tune(exp, ctrl, LeastSquares(), None), repeat=20 if n < 100_000 else 5)
         times.append(t)
         rows.append((f"VRFT tune, N = {n:,}", f"{t * 1e3:.2f} ms ({t / n * 1e9:.0f} ns/sample)", "≈ linear in N"))
     rows.append((f"VRFT time growth, N = {sizes[-2]:,} → {sizes[-1]:,}", f"{times[-1] / times[-2]:.1f}×",
@@ -88,9 +91,46 @@ def end_to_end(repeat: int = 3) -> list[tuple[str, str, str]]:
             ("end-to-end / import", f"{e2e / imp:.2f}×", "≤ 1.5×")]
 
 
+def mvrft_d_case1(repeat: int = 5) -> list[tuple[str, str, str]]:
+    """Wall time of the M-VRFT-D tune stage, Case 1 (N = 2000), CMA-ES to convergence or 500 generations."""
+    import numpy as np
+
+    from methods.controllers import pid
+    from methods.mvrft import ModifiedVRFTD
+    from methods.optim.cmaes import CMAES
+    from pipeline.experiment import Experiment
+    from pipeline.loop import closed_loop
+    from plants.usm import UltrasonicMotor
+
+    ts, n = 1e-3, 2000
+    t = np.arange(n) * ts
+    r = 15 * np.sin(2 * np.pi * t / 2)
+    c = pid(ts, form="velocity", bounds={"lb": [0, 0, 0], "ub": [400, 4, 2000]})
+    d0 = closed_loop(UltrasonicMotor(load=True), c.tf([4.0, 0.1, 1.0]), r, seed=0)
+    exp = Experiment(ts=ts, t=t, r=r, u=d0.u, y=d0.y)
+    method = ModifiedVRFTD({"num": [1e-6, 2e-3, 1.0], "den": [2.5e-5, 1e-2, 1.0]})
+    results = []
+    t_best = _best_of(lambda: results.append(method.tune(exp, c, CMAES(seed=0), np.array([4.0, 0.1, 1.0]))), repeat)
+    res = results[-1]
+    return [("M-VRFT-D tune, Case 1 (N = 2000)", f"{t_best:.3f} s ({len(res.history)} generations, "
+             f"{res.n_evals} evaluations)", "≤ 0.1 s (paper: 41.8 s in MATLAB)")]
+
+
+def table1_sweep() -> list[tuple[str, str, str]]:
+    """Wall time of the whole Table-1 sweep (21 jobs) with the joblib launcher on 2 workers."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = Path(tmp)
+        _timed([sys.executable, "-m", "pipeline", "plant=g1", "method=vrft", "data.duration=1"], cwd)  # store
+        t = _timed([sys.executable, "-m", "pipeline", "-m", "experiment=table1", "hydra/launcher=joblib",
+                    "hydra.launcher.n_jobs=2"], cwd)
+    return [("Table-1 sweep, 21 jobs, joblib on 2 workers", f"{t:.1f} s", "≤ 30 s")]
+
+
 BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("vrft", vrft_scaling, False),
     ("end_to_end", end_to_end, True),
+    ("mvrft_d", mvrft_d_case1, False),
+    ("table1", table1_sweep, True),
 ]
 
 
