@@ -174,4 +174,5 @@ def test_cli_sweep_joblib_logs_every_job_nested(tmp_path):
     assert all(r.info.status == "FINISHED" for r in runs)
     rep = cli("pipeline.report", "--sweep", "latest", "--by", "plant", cwd=tmp_path)
     assert rep.returncode == 0, rep.stderr
-    assert [line.split("|")[1].strip() for line in rep.stdout.splitlines()[2:]] == ["g1", "g2", "g3"]
+    rows = [line for line in rep.stdout.splitlines() if line.startswith("|")][2:]
+    assert [line.split("|")[1].strip() for line in rows] == ["g1", "g2", "g3"]
