@@ -47,15 +47,9 @@ def closed_loop(plant: Plant, controller: DiscreteTF, r: np.ndarray, seed: int |
     r = np.asarray(r, dtype=float)
     fast = compensator is None and getattr(plant, "is_linear", False)
     if fast:
-        g = plant.linear_model()
-        noise = plant.noise(r.size, seed)
-        char = characteristic_polynomial(g, controller)
-        v = r - noise
-        with np.errstate(over="ignore", invalid="ignore"):
-            y_true = signal.lfilter(np.convolve(g.b, controller.b), char, v)
-            u = signal.lfilter(np.convolve(controller.b, g.a), char, v)
+        y, u = _linear_loop(plant, controller, r, plant.noise(r.size, seed))
         plant.reset(seed)
-        return LoopData(r=r, u=u, y=y_true + noise)
+        return LoopData(r=r, u=u, y=y)
     plant.reset(seed)
     ctrl = FilterState(controller)
     n = r.size
@@ -73,6 +67,42 @@ def closed_loop(plant: Plant, controller: DiscreteTF, r: np.ndarray, seed: int |
                 y[k + 1:] = np.nan
                 break
     return LoopData(r=r, u=u, y=y)
+
+
+def _linear_loop(plant, controller: DiscreteTF, r: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact closed loop of a state-space plant and a controller, as one state-space system.
+
+    With X = [x; x_c] and v = r − n: x_c⁺ = A_c x_c + B_c(v − C x), u = C_c x_c + D_c(v − C x),
+    x⁺ = A x + B u; outputs y = C x + n and u. Simulated in state space (not through closed-loop
+    polynomials, whose coefficients lose the integrator's exact y → r on clustered poles).
+    """
+    import control
+    from scipy import signal as sig
+
+    a, b, c = plant.ss
+    cs = control.ss(controller.to_control())
+    ac, bc, cc, dc = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (cs.A, cs.B, cs.C, cs.D))
+    n, m = a.shape[0], ac.shape[0]
+    dc = float(dc[0, 0])
+    big_a = np.zeros((n + m, n + m))
+    big_a[:n, :n] = a - dc * np.outer(b, c)
+    big_b = np.zeros(n + m)
+    big_b[:n] = b * dc
+    if m:
+        big_a[:n, n:] = np.outer(b, cc[0])
+        big_a[n:, :n] = -np.outer(bc[:, 0], c)
+        big_a[n:, n:] = ac
+        big_b[n:] = bc[:, 0]
+    out_c = np.zeros((2, n + m))
+    out_c[0, :n] = c
+    out_c[1, :n] = -dc * c
+    if m:
+        out_c[1, n:] = cc[0]
+    out_d = np.array([[0.0], [dc]])
+    v = r - noise
+    with np.errstate(over="ignore", invalid="ignore"):
+        _, out, _ = sig.dlsim((big_a, big_b[:, None], out_c, out_d, 1.0), v[:, None])
+    return out[:, 0] + noise, out[:, 1]
 
 
 def open_loop(plant: Plant, u: np.ndarray, seed: int | None = None) -> LoopData:

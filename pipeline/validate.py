@@ -68,21 +68,30 @@ def step_metrics(t: np.ndarray, y: np.ndarray, start: float, baseline: float = 0
     return {k: v for k, v in out.items() if np.isfinite(v)}
 
 
-def loop_metrics(g: DiscreteTF, c: DiscreteTF) -> dict[str, float]:
-    """Closed-loop stability and the gain/phase margins of the loop L = G C."""
+def loop_metrics(g: DiscreteTF, c: DiscreteTF, points: int = 4000) -> dict[str, float]:
+    """Closed-loop stability and the gain/phase margins of the loop L = G C.
+
+    Stability comes from the roots of the characteristic polynomial. The margins are
+    python-control's, computed on the loop's frequency response (an FRD) over 5 decades below the
+    Nyquist frequency, with G(e^{jω}) and C(e^{jω}) evaluated separately and multiplied: one
+    polynomial (or state-space) product with poles at z = 1 in both factors, as in a PID on an
+    integrating plant, loses all accuracy at low frequency and yields spurious crossings.
+    """
     import control
 
     poles = closed_loop_poles(g, c)
     rho = float(np.max(np.abs(poles))) if poles.size else 0.0
     out = {"closed_loop_stable": float(rho < 1.0), "closed_loop_pole_radius": rho}
-    # The loop as one product of polynomials (no spurious poles from summing TF objects).
-    loop = g * c
-    lg = control.tf(loop.num_z, loop.den_z, g.ts)
+    nyquist = np.pi / g.ts
+    w = np.logspace(np.log10(nyquist) - 5, np.log10(nyquist * 0.9999), points)
+    with np.errstate(all="ignore"):
+        lw = g.freqresp(w) * c.freqresp(w)
+    ok = np.isfinite(lw)
+    if ok.sum() < 2:
+        return out
     with warnings.catch_warnings():
-        # python-control falls back from its polynomial to its frequency-response method on
-        # high-order loops and says so; the figures are still its own.
         warnings.simplefilter("ignore", UserWarning)
-        gm, pm, *_ = control.stability_margins(lg)
+        gm, pm, *_ = control.stability_margins(control.frd(lw[ok], w[ok]))
     if np.isfinite(gm) and gm > 0:
         out["gain_margin_db"] = float(20 * np.log10(gm))
     if np.isfinite(pm):
@@ -141,6 +150,11 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         start = exp.meta.get("step_start", 0.0) if step_start is None else step_start
         metrics.update(step_metrics(exp.t, data.y, start, baseline))
     metrics.update(effort(data.u))
+    virtual = result.extras.get("virtual_y")
+    if virtual is not None and reference is None:
+        # the method's prediction of this very loop from the one-shot data (V-Tiger)
+        n = min(virtual.size, data.y.size)
+        metrics["virtual_error_max"] = float(np.max(np.abs(data.y[:n] - virtual[:n])))
     g = plant.linear_model()
     if g is not None:
         metrics.update(loop_metrics(g, c))

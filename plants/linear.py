@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 from methods.errors import ConfigError
-from methods.transfer import DiscreteTF, FilterState, tf_from_config
+from methods.transfer import DiscreteTF, tf_from_config
 from plants.base import Plant, positive_time
 
 
@@ -63,23 +63,24 @@ class LinearPlant(Plant):
         self.input_limits = _limits(input_limits)
         self.input_quantum = _quantum(input_quantum, "input_quantum")
         self.output_quantum = _quantum(output_quantum, "output_quantum")
-        self._state = FilterState(self.model)
+        self.ss = _realisation(spec, self.sample_time, discretisation, self.model)
         self.reset()
 
     # -- Plant interface -------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
-        self._state.reset()
+        self._x = np.zeros(self.ss[0].shape[0])
         self._rng = np.random.default_rng(self.seed if seed is None else seed)
 
     def output(self) -> float:
-        y = self._state.output
+        y = float(self.ss[2] @ self._x)
         if self.noise_std:
             y += self.noise_std * self._rng.standard_normal()
         return self._quantise_output(y)
 
     def apply(self, u: float) -> float:
         ua = float(self.actuate(np.asarray(u)))
-        self._state.step(ua)
+        a, b, _ = self.ss
+        self._x = a @ self._x + b * ua
         return ua
 
     def is_open_loop_stable(self) -> bool:
@@ -117,9 +118,40 @@ class LinearPlant(Plant):
 
     def simulate_open_loop(self, u: np.ndarray, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         ua = self.actuate(np.asarray(u, dtype=float))
-        y = self.model.filter(ua) + self.noise(ua.size, seed)
+        y = simulate_ss(self.ss, ua) + self.noise(ua.size, seed)
         self.reset(seed)
         return ua, self._quantise_output(y)
+
+
+def _realisation(spec: dict, ts: float, discretisation: str, model: DiscreteTF):
+    """(A, B, C) of the discrete plant, simulated in state space.
+
+    A continuous plant is realised in state space first and then sampled (matrix exponential), so
+    the simulation never goes through the discrete polynomial coefficients, whose rounding moves
+    clustered poles (the five-fold poles of G4–G8) and the DC gain by up to a few 1e-4.
+    """
+    import control
+
+    if spec.get("ts") is None:
+        sysc = control.ss(control.tf(list(np.asarray(spec["num"], float)), list(np.asarray(spec["den"], float))))
+        sysd = control.sample_system(sysc, ts, method=discretisation)
+    else:
+        sysd = control.ss(model.to_control())
+    a, b, c, d = (np.asarray(m, dtype=float) for m in (sysd.A, sysd.B, sysd.C, sysd.D))
+    if a.shape[0] == 0 or np.any(np.abs(d) > 1e-12 * max(1.0, np.abs(c).max())):
+        raise ConfigError("num", "the plant must be strictly proper (y(k) may not depend on u(k))")
+    return a, b[:, 0], c[0]
+
+
+def simulate_ss(ss, u: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
+    """Output of x(k+1) = A x + B u, y = C x from rest (vectorised through scipy's dlsim)."""
+    from scipy import signal
+
+    a, b, c = ss
+    if u.size == 0:
+        return np.zeros(0)
+    _, y, _ = signal.dlsim((a, b[:, None], c[None, :], np.zeros((1, 1)), 1.0), u[:, None], x0=x0)
+    return y[:, 0]
 
 
 def _nonneg(value, key: str) -> float:

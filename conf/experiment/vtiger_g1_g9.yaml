@@ -1,0 +1,16 @@
+# @package _global_
+# Section 3 of v-tiger-virtual-time-response.txt: G1-G9, ts = 0.01 s, a 100 s step experiment with
+# the Ziegler-Nichols PID of eq (22), V-Tiger by PSO (40 particles x 60 iterations) within 0 .. 2x ZN.
+#   python -m pipeline -m experiment=vtiger_g1_g9
+#   python -m pipeline.report vtiger --sweep latest
+defaults:
+  - override /plant: g1
+  - override /method: vtiger
+
+data:
+  duration: 100.0
+
+hydra:
+  sweeper:
+    params:
+      plant: g1,g2,g3,g4,g5,g6,g7,g8,g9

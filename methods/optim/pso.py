@@ -1,0 +1,80 @@
+"""Particle swarm optimisation (``pyswarms`` GlobalBestPSO) on a batch cost.
+
+The whole swarm is one call of the batch cost per iteration. pyswarms draws from numpy's global
+random state and reconfigures the root logger when an optimiser is built (it honours ``LOG_CFG``):
+the seed is applied to a saved-and-restored global state, and ``LOG_CFG`` points at an incremental
+logging configuration that changes nothing, so the run's log stays intact.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from methods.errors import ConfigError
+from methods.optim.base import Bounds, OptimResult, Optimiser, Progress, ProgressLog, finite_costs
+
+LOG_CFG = Path(__file__).with_name("pyswarms_logging.yaml")
+
+
+class PSO(Optimiser):
+    """Global-best PSO.
+
+    Parameters
+    ----------
+    n_particles : int
+        Swarm size.
+    iters : int
+        Iterations.
+    c1, c2, w : float
+        Cognitive, social and inertia coefficients.
+    seed : int
+        Seed; the same seed gives the same result.
+    """
+
+    name = "pso"
+
+    def __init__(self, n_particles: int = 40, iters: int = 60, c1: float = 0.5, c2: float = 0.3, w: float = 0.9,
+                 seed: int = 0):
+        super().__init__(seed)
+        if int(n_particles) < 2:
+            raise ConfigError("n_particles", f"must be at least 2, got {n_particles}")
+        if int(iters) < 1:
+            raise ConfigError("iters", f"must be at least 1, got {iters}")
+        self.n_particles, self.iters = int(n_particles), int(iters)
+        self.options = {"c1": float(c1), "c2": float(c2), "w": float(w)}
+
+    def minimize(self, cost, x0, bounds: Bounds | None, progress: Progress | None = None) -> OptimResult:
+        x0 = np.asarray(x0, dtype=float)
+        self.check_start(x0, bounds)
+        if bounds is None or not bounds.finite:
+            raise ConfigError("method.bounds", "PSO needs finite lb and ub for every parameter")
+        os.environ.setdefault("LOG_CFG", str(LOG_CFG))
+        from pyswarms.single import GlobalBestPSO
+
+        log = ProgressLog(progress, name=self.name)
+        state = {"best": float(finite_costs(cost(x0[None, :]))[0]), "x": x0.copy(), "evals": 1}
+
+        def batch(pos: np.ndarray) -> np.ndarray:
+            f = finite_costs(cost(pos))
+            state["evals"] += f.size
+            i = int(np.argmin(f))
+            if f[i] < state["best"]:
+                state["best"], state["x"] = float(f[i]), pos[i].copy()
+            log(state["best"])
+            return f
+
+        saved = np.random.get_state()
+        try:
+            np.random.seed(self.seed % (2**32))
+            init = np.random.uniform(bounds.lb, bounds.ub, size=(self.n_particles, x0.size))
+            init[0] = x0  # the initial controller is one of the particles
+            opt = GlobalBestPSO(n_particles=self.n_particles, dimensions=x0.size, options=self.options,
+                                bounds=(bounds.lb, bounds.ub), init_pos=init)
+            opt.optimize(batch, iters=self.iters, verbose=False)
+        finally:
+            np.random.set_state(saved)
+        return OptimResult(x=state["x"], cost=state["best"], n_evals=state["evals"], history=log.done(),
+                           n_iter=self.iters, message=f"{self.iters} iterations")

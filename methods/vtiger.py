@@ -1,0 +1,524 @@
+"""V-Tiger: virtual closed-loop time responses from one step experiment (v-tiger-virtual-time-response.txt).
+
+From step-response data u₀₀, y₀₀ (open or closed loop) whose ends are in steady state (assumption
+A6), the periodic extension of eqs (2)–(3) gives one period u₀, y₀ of a periodic signal (A1). For
+any candidate controller K, with DFTs at the bins of eq (1):
+
+    r₁(jω) = K⁻¹(jω) u₀(jω) + y₀(jω)                          (7)
+    y(jω)  = r(jω)/r₁(jω) · y₀(jω)  [+ d/r₁ · K⁻¹u₀ + d_u/r₁ · K⁻¹y₀]   (8)
+    u(jω)  = K(jω) (r(jω) − y(jω))                             (9)
+
+with y = u = 0 at bins where r₁ = 0 (section 2.1), and the inverse DFT gives the closed-loop time
+response of K without a model of G. :func:`virtual_response` does this for a whole population of
+controllers at once (one batched FFT). Section 2.2 tunes θ by minimising the 2 % settling time of
+the virtual response subject to overshoot, gain- and phase-margin constraints (margins from
+G(jω) = y₀(jω)/u₀(jω) at the excited bins and K(jω)) and to K⁻¹ being stable (A4).
+
+The periodic extension assumes that one half period holds the whole transient of the *evaluated*
+loop too: a slow mode of a candidate loop (an integrating plant, a small integral gain) wraps
+around into the next half period and biases the virtual response near the 2 % band. ``hold``
+appends the steady final values of the step data ``hold`` times its length before the extension,
+which lengthens the period without new data and removes that wrap-around (the data's ends must be
+steady, A6, which is checked).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from methods.base import Method, TuningResult
+from methods.controllers import LinearController
+from methods.errors import ConfigError, DataError
+from methods.optim.base import PENALTY, Bounds
+from methods.optim.least_squares import LeastSquares
+
+log = logging.getLogger(__name__)
+
+
+def _rfft(x, axis=-1):
+    from scipy import fft
+
+    return fft.rfft(x, axis=axis, workers=-1)
+
+
+def _irfft(x, n, axis=-1):
+    from scipy import fft
+
+    return fft.irfft(x, n=n, axis=axis, workers=-1)
+
+
+# -- data ---------------------------------------------------------------------------------------
+def periodic_extension(x00: np.ndarray) -> np.ndarray:
+    """Eqs (2)–(3): [x₀₀(k); −x₀₀(k) + x₀₀(1) + x₀₀(N/2)], one period of length 2·len(x₀₀)."""
+    x00 = np.asarray(x00, dtype=float)
+    return np.concatenate([x00, -x00 + x00[..., :1] + x00[..., -1:]], axis=-1)
+
+
+def tail_continuation(x: np.ndarray, length: int) -> np.ndarray:
+    """``length`` samples continuing ``x`` past its end: its slow exponential tail, or its last value.
+
+    A step response that has not quite settled (the slow mode a PI zero leaves in a Ziegler–Nichols
+    loop, say) breaks A6 by a fraction of a per cent, which the virtual response inherits exactly
+    where the 2 % band and the overshoot limit are decided. Three samples h apart at the end give the
+    tail's ratio ρ_h = (x₂ − x₁)/(x₁ − x₀) (Aitken's Δ²); for a decaying, non-oscillating tail the
+    continuation is x_f + (x₂ − x_f) ρᵏ with x_f = x₂ + (x₂ − x₁) ρ_h/(1 − ρ_h), otherwise the
+    last value is held.
+    """
+    x = np.asarray(x, dtype=float)
+    if length <= 0:
+        return np.zeros(0)
+    n = x.size
+    h = max(1, n // 10)
+    if n < 2 * h + 1:
+        return np.full(length, x[-1])
+    x0, x1, x2 = x[n - 1 - 2 * h], x[n - 1 - h], x[n - 1]
+    d1, d2 = x1 - x0, x2 - x1
+    span = max(float(np.ptp(x)), 1e-300)
+    if abs(d2) < 1e-12 * span or d1 == 0 or not 0 < d2 / d1 < 0.95:
+        return np.full(length, x[-1])
+    rho_h = d2 / d1
+    xf = x2 + d2 * rho_h / (1 - rho_h)
+    rho = rho_h ** (1.0 / h)
+    return xf + (x2 - xf) * rho ** np.arange(1, length + 1)
+
+
+def hold_final(x00: np.ndarray, times: int) -> np.ndarray:
+    """``x₀₀`` followed by ``times`` × len(x₀₀) copies of its final value (steady state, A6)."""
+    if times <= 0:
+        return np.asarray(x00, dtype=float)
+    return np.concatenate([x00, np.full(times * x00.size, x00[-1])])
+
+
+def steady_state_problems(x: np.ndarray, name: str, fraction: float = 0.05, tol: float = 0.01) -> list[str]:
+    """Assumption A6: the first and last ``fraction`` of ``x`` vary by less than ``tol`` of its range."""
+    x = np.asarray(x, dtype=float)
+    span = float(np.max(x) - np.min(x))
+    if span == 0:
+        return []
+    m = max(2, int(fraction * x.size))
+    out = []
+    for where, seg in (("start", x[:m]), ("end", x[-m:])):
+        drift = float(np.max(seg) - np.min(seg))
+        if drift > tol * span:
+            out.append(f"{name} is not in steady state at its {where} (varies by {100 * drift / span:.1f} % of its "
+                       f"range over the {where}ing {100 * fraction:.0f} %; assumption A6)")
+    return out
+
+
+# -- frequency responses -----------------------------------------------------------------------
+def _powers(n_coef: int, n: int) -> np.ndarray:
+    """z⁻ᵏ at the rfft bins of a length-n DFT, shape (n_coef, n//2 + 1)."""
+    w = np.exp(-2j * np.pi * np.arange(n // 2 + 1) / n)
+    return w[None, :] ** np.arange(n_coef)[:, None]
+
+
+def controller_response(controller: LinearController, theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Numerator and denominator of K(θ) at the rfft bins: shapes (P, n//2+1) and (n//2+1,)."""
+    nums = controller.numerators(np.atleast_2d(theta))
+    den = controller.denominator
+    width = max(nums.shape[1], den.size)
+    zp = _powers(width, n)
+    return nums @ zp[: nums.shape[1]], den @ zp[: den.size]
+
+
+@dataclass(frozen=True, eq=False)
+class VirtualResponse:
+    """Virtual closed-loop responses of a population over the step segment.
+
+    Attributes
+    ----------
+    t : ndarray (L,)
+    y, u : ndarray (P, L)
+        Output and input of each candidate's loop to the step reference.
+    r : ndarray (L,)
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    r: np.ndarray
+
+
+def virtual_response(u00: np.ndarray, y00: np.ndarray, r00: np.ndarray, controller: LinearController,
+                     theta: np.ndarray, ts: float, hold: int = 0, d00: np.ndarray | None = None,
+                     du00: np.ndarray | None = None) -> VirtualResponse:
+    """Eqs (7)–(9) for every row of ``theta``; returns the responses over the first len(u₀₀) samples.
+
+    Parameters
+    ----------
+    u00, y00 : ndarray (L,)
+        Step-response data of the plant input and output (from rest at their initial values).
+    r00 : ndarray (L,)
+        The reference whose closed-loop response is wanted (the step of the experiment).
+    hold : int
+        Lengthen the period by holding the final values ``hold`` × L samples (see module doc).
+    d00, du00 : ndarray (L,), optional
+        Output and input disturbances, the optional terms of eq (8).
+    """
+    n_seg = u00.size
+    ext = lambda x: periodic_extension(hold_final(np.asarray(x, dtype=float), hold))  # noqa: E731
+    u0, y0, r = ext(u00), ext(y00), ext(r00)
+    n = u0.size
+    U0, Y0, R = _rfft(u0), _rfft(y0), _rfft(r)
+    num, den = controller_response(controller, theta, n)
+    with np.errstate(all="ignore"):
+        kinv = den[None, :] / num  # K⁻¹(jω)
+        r1 = kinv * U0 + Y0  # eq (7)
+        zero = np.abs(r1) <= 1e-12 * np.max(np.abs(r1), axis=1, keepdims=True)
+        safe = np.where(zero, 1.0, r1)
+        Y = R / safe * Y0  # eq (8), reference term
+        if d00 is not None:
+            Y = Y + _rfft(ext(d00)) / safe * kinv * U0
+        if du00 is not None:
+            Y = Y + _rfft(ext(du00)) / safe * kinv * Y0
+        Y = np.where(zero, 0.0, Y)
+        if d00 is None and du00 is None:
+            # eq (9) with eq (8): u = K r (1 − y₀/r₁) = (r/r₁) u₀, which needs no K at the integrator's DC bin
+            U = np.where(zero, 0.0, R / safe * U0)
+        else:
+            U = np.where(zero, 0.0, num / den[None, :] * (R - Y))  # eq (9)
+    y = _irfft(Y, n=n, axis=-1)[:, :n_seg]
+    u = _irfft(U, n=n, axis=-1)[:, :n_seg]
+    return VirtualResponse(t=np.arange(n_seg) * ts, y=y, u=u, r=np.asarray(r00, dtype=float))
+
+
+class VirtualLoop:
+    """The one-shot data prepared once (DFTs, z⁻ᵏ at the bins, G(jω)) for many candidate controllers.
+
+    :meth:`response` is :func:`virtual_response` without recomputing the data's transforms, which a
+    population optimiser calls thousands of times.
+    """
+
+    def __init__(self, u00: np.ndarray, y00: np.ndarray, r00: np.ndarray, controller: LinearController,
+                 ts: float, hold: int = 0, single: bool = True):
+        self.controller, self.ts, self.n_seg = controller, ts, u00.size
+        from scipy.fft import next_fast_len
+
+        # continue the data past its end (its settling tail, A6) for hold × L samples, and up to an
+        # FFT-friendly length
+        extra = next_fast_len(u00.size * (1 + hold)) - u00.size
+        ext = lambda x: periodic_extension(np.concatenate([x, tail_continuation(x, extra)]))  # noqa: E731
+        u0, y0, r = ext(np.asarray(u00, float)), ext(np.asarray(y00, float)), ext(np.asarray(r00, float))
+        self.n = n = u0.size
+        self.U0, self.Y0, self.R = _rfft(u0), _rfft(y0), _rfft(r)
+        # The extension is anti-periodic about its mean, so only DC and the odd bins carry anything:
+        # every product below is formed on those bins alone.
+        width = max(controller.numerator_matrix.shape[1], controller.denominator.size)
+        self.sel = np.concatenate([[0], np.arange(1, n // 2 + 1, 2)])
+        self.zp = _powers(width, n)[:, self.sel]
+        # single precision (the optimiser's default) for the per-candidate products and transforms:
+        # its figures are decided at the 1e-3 level (2 % band, rest tolerance), far above float32's
+        # 1e-7; the reported figures of the tuned controller are recomputed in double precision
+        self.cdtype, self.rdtype = (np.complex64, np.float32) if single else (np.complex128, np.float64)
+        self.zp = self.zp.astype(self.cdtype)
+        self.U0s, self.Y0s, self.Rs = (x[self.sel].astype(self.cdtype) for x in (self.U0, self.Y0, self.R))
+        self.den = controller.denominator.astype(self.rdtype) @ self.zp[: controller.denominator.size]
+        mag = np.abs(self.U0s)
+        excited = mag > 1e-9 * mag.max()
+        excited[0] = False  # DC: the controller's integrator makes K infinite there
+        self.exc = np.flatnonzero(excited)  # positions in sel
+        self.bins = self.sel[self.exc]
+        self.omega = self.bins * 2 * np.pi / (n * ts)
+        self.g = self.Y0s[self.exc] / self.U0s[self.exc]  # G(jω) = y₀/u₀ at the excited bins
+
+    def numerators(self, theta: np.ndarray) -> np.ndarray:
+        nums = self.controller.numerators(np.atleast_2d(theta)).astype(self.rdtype)
+        return nums @ self.zp[: nums.shape[1]]
+
+    def response(self, theta: np.ndarray, want_u: bool = True) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """(y (P, L), u (P, L) or None, K(jω) at the excited bins (P, F))."""
+        num = self.numerators(theta)
+        p = num.shape[0]
+        with np.errstate(all="ignore"):
+            r1 = self.den[None, :] / num * self.U0s + self.Y0s  # eq (7)
+            a1 = np.abs(r1)
+            zero = a1 <= 1e-12 * np.max(a1, axis=1, keepdims=True)
+            ratio = np.where(zero, 0.0, self.Rs / np.where(zero, 1.0, r1))  # r/r₁, 0 where r₁ = 0
+            spec = np.zeros((p, self.n // 2 + 1), dtype=self.cdtype)
+            spec[:, self.sel] = ratio * self.Y0s
+            y_full = _irfft(spec, n=self.n, axis=-1)  # eq (8), one whole period
+            y = y_full[:, : self.n_seg]
+            # a loop that settles within the half period is back at rest at the end of the period
+            self.last_residual = np.abs(y_full[:, -1])
+            u = None
+            if want_u:
+                spec[:, self.sel] = ratio * self.U0s
+                u = _irfft(spec, n=self.n, axis=-1)[:, : self.n_seg]  # eq (9) as (r/r₁) u₀
+            k = num[:, self.exc] / self.den[None, self.exc]
+        return y, u, k
+
+
+# -- step figures, vectorised over a population ------------------------------------------------
+def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold: float = 0.02,
+                 tail: int | None = None) -> dict[str, np.ndarray]:
+    """Overshoot (%), settling time (2 %) and rise time (10–90 %) of each row of ``y``.
+
+    The definitions are python-control's ``step_info`` with the final value taken as the mean of
+    the last ``tail`` samples (default 2 % of them, at least 3), which
+    :func:`pipeline.validate.step_metrics` uses too.
+    """
+    y = np.atleast_2d(y) - baseline
+    n = y.shape[1]
+    tail = tail or max(3, n // 50)
+    final = y[:, -tail:].mean(axis=1)
+    sgn = np.sign(final)
+    with np.errstate(all="ignore"):
+        peak = np.max(sgn[:, None] * y, axis=1)
+        overshoot = np.where(np.abs(peak) > np.abs(final), 100 * (np.abs(peak) - np.abs(final)) / np.abs(final), 0.0)
+        outside = np.abs(y / final[:, None] - 1) >= threshold
+    last = np.where(outside.any(axis=1), n - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
+    settled = last + 1
+    settling = np.where(settled < n, t[np.minimum(settled, n - 1)], np.inf)
+    lo = np.argmax(sgn[:, None] * (y - 0.1 * final[:, None]) >= 0, axis=1)
+    hi = np.argmax(sgn[:, None] * (y - 0.9 * final[:, None]) >= 0, axis=1)
+    rise = t[hi] - t[lo]
+    bad = ~np.isfinite(final) | (final == 0)
+    return {"overshoot_pct": np.where(bad, np.inf, overshoot), "settling_time_s": np.where(bad, np.inf, settling),
+            "rise_time_s": np.where(bad, np.inf, rise), "final": final}
+
+
+def frequency_margins(loop: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gain margin (dB) and phase margin (deg) of loop frequency responses L (P, F) on a grid ω (F,).
+
+    GM = −20 log₁₀|L| where the phase crosses −180° (Im L changes sign with Re L < 0), the smallest
+    over all crossings; PM = 180° + ∠L where |L| crosses 1, the smallest in magnitude. ``inf``
+    where there is no crossing. L is interpolated linearly between grid points at each crossing.
+    """
+    loop = np.atleast_2d(loop)
+    p, f = loop.shape
+    gm = np.full(p, np.inf)
+    pm = np.full(p, np.inf)
+    if f < 2:
+        return gm, pm
+    a, b = loop[:, :-1], loop[:, 1:]
+    rows, cols = np.nonzero((a.imag > 0) != (b.imag > 0))  # phase crossings of ±180° or 0°
+    if rows.size:
+        la, lb = a[rows, cols], b[rows, cols]
+        frac = la.imag / (la.imag - lb.imag)
+        re_x = la.real + frac * (lb.real - la.real)
+        keep = re_x < 0
+        with np.errstate(divide="ignore"):
+            np.minimum.at(gm, rows[keep], -20 * np.log10(-re_x[keep]))
+    mag = np.abs(loop)
+    rows, cols = np.nonzero((mag[:, :-1] > 1) != (mag[:, 1:] > 1))  # gain crossings
+    if rows.size:
+        ma, mb = mag[rows, cols], mag[rows, cols + 1]
+        frac = (1 - ma) / (mb - ma)
+        l_x = a[rows, cols] + frac * (b[rows, cols] - a[rows, cols])
+        margin = np.rad2deg(np.angle(-l_x))  # 180° + ∠L, in (−180°, 180°]
+        best = np.full(p, np.inf)
+        np.minimum.at(best, rows, np.abs(margin))
+        # keep the sign of the crossing with the smallest |margin|
+        sign = np.ones(p)
+        hit = np.abs(margin) == best[rows]
+        sign[rows[hit]] = np.sign(margin[hit])
+        pm = np.where(np.isfinite(best), sign * best, np.inf)
+    return gm, pm
+
+
+def nyquist_encirclements(loop_full: np.ndarray) -> np.ndarray:
+    """Net counter-clockwise encirclements of −1 by closed curves L (P, F) (the whole unit circle)."""
+    w = loop_full + 1.0
+    ang = np.unwrap(np.angle(w), axis=1)
+    closing = np.angle(w[:, 0] / w[:, -1])
+    return np.rint((ang[:, -1] - ang[:, 0] + closing) / (2 * np.pi)).astype(int)
+
+
+# -- the method -----------------------------------------------------------------------------------
+class VTiger(Method):
+    """V-Tiger tuning (section 2.2): minimise the virtual 2 % settling time under constraints.
+
+    Parameters
+    ----------
+    max_overshoot_pct, min_gain_margin_db, min_phase_margin_deg : float
+        The constraints (paper: 3 %, 3 dB, 20°).
+    min_zero_decay : float
+        K⁻¹ must be stable with margin: every zero of K(θ) has |z| ≤ exp(−min_zero_decay·t_s), the
+        discrete image of "real part at most −0.001 rad/s" (A4).
+    hold : int
+        Periodic-extension lengthening (see the module doc); 0 is the paper's plain extension.
+    open_loop_unstable_poles : int
+        Number of unstable poles of G, for the Nyquist criterion (0: stability from the margins).
+    bounds : mapping, optional
+        ``{lb, ub}``; None: ``search_range`` × the initial gains (paper: 0 … 2× ZN).
+    search_range : [lo, hi]
+        Multiples of the initial gains spanned when ``bounds`` is None.
+    require_steady_state : bool
+        Refuse data whose ends are not steady (A6) instead of warning.
+    length_s : float, optional
+        Use only the first ``length_s`` seconds of the step data (the paper's Fig. 5 varies it).
+    rest_tolerance : float
+        A candidate's virtual response must be back within this fraction of the step of rest at
+        the end of the period; otherwise its loop has not settled within the half period, its tail
+        wraps around, and its virtual response is not its step response (it is refused).
+    """
+
+    name = "vtiger"
+
+    def __init__(self, max_overshoot_pct: float = 3.0, min_gain_margin_db: float = 3.0,
+                 min_phase_margin_deg: float = 20.0, min_zero_decay: float = 0.001, hold: int = 0,
+                 open_loop_unstable_poles: int = 0, bounds: Mapping[str, Any] | None = None,
+                 search_range: Any = (0.0, 2.0), require_steady_state: bool = False, length_s: float | None = None,
+                 rest_tolerance: float = 1e-3, prefilter: Any = None):
+        self.max_overshoot_pct = float(max_overshoot_pct)
+        self.min_gain_margin_db = float(min_gain_margin_db)
+        self.min_phase_margin_deg = float(min_phase_margin_deg)
+        if min_zero_decay < 0:
+            raise ConfigError("min_zero_decay", f"must be non-negative, got {min_zero_decay}")
+        self.min_zero_decay = float(min_zero_decay)
+        if not isinstance(hold, int) or hold < 0:
+            raise ConfigError("hold", f"must be a whole number >= 0, got {hold!r}")
+        self.hold = hold
+        self.open_loop_unstable_poles = int(open_loop_unstable_poles)
+        self.bounds = bounds
+        self.search_range = search_range
+        self.require_steady_state = bool(require_steady_state)
+        if length_s is not None and not float(length_s) > 0:
+            raise ConfigError("length_s", f"must be a positive number of seconds, got {length_s!r}")
+        self.length_s = None if length_s is None else float(length_s)
+        if not rest_tolerance > 0:
+            raise ConfigError("rest_tolerance", f"must be positive, got {rest_tolerance}")
+        self.rest_tolerance = float(rest_tolerance)
+        self.prefilter = list(prefilter or [])
+
+    # data ----------------------------------------------------------------------------------
+    def step_data(self, data) -> dict[str, Any]:
+        """u₀₀, y₀₀, r₀₀ relative to the rest before the step, the time from the step, and the A6 check.
+
+        Eqs (2)–(3) mirror the data about the mean of its first and last values, so the first value
+        must be the rest before the step. When the step is at the first sample (a simulation from
+        rest), one sample of the rest (zeros) is put in front of the data.
+        """
+        src = data.meta.get("source", "data")
+        n = data.n if self.length_s is None else min(data.n, int(round(self.length_s / data.ts)))
+        if n < 8:
+            raise ConfigError("method.length_s", f"{self.length_s} s leaves {n} samples: too few")
+        r = np.asarray(data.r[:n], dtype=float)
+        u_data, y_data = np.asarray(data.u[:n], dtype=float), np.asarray(data.y[:n], dtype=float)
+        changed = np.flatnonzero(np.abs(r - r[0]) > 1e-12 * max(1.0, np.abs(r).max()))
+        if changed.size == 0 and not np.any(r):
+            raise DataError(src, "V-Tiger needs step-response data: r is zero")
+        k_step = int(changed[0]) if changed.size else 0
+        if k_step == 0:
+            pad, rest = 1, (0.0, 0.0, 0.0)
+        else:
+            pad, rest = 0, (float(u_data[0]), float(y_data[0]), float(r[0]))
+        u00, y00, r00 = (np.concatenate([np.zeros(pad), x - x0]) for x, x0 in zip((u_data, y_data, r), rest))
+        problems = []
+        for name, x in (("u00", u00), ("y00", y00)):
+            span = float(np.ptp(x)) or 1.0
+            if k_step > 1 and np.ptp(x[:k_step]) > 0.01 * span:
+                problems.append(f"{name} is not at rest before the step (assumption A6)")
+            problems += [p for p in steady_state_problems(x, name) if "its end" in p]
+        if problems and self.require_steady_state:
+            raise DataError(src, problems[0])
+        for p in problems:
+            log.warning("%s", p)
+        t = (np.arange(u00.size) - (pad if k_step == 0 else k_step)) * data.ts
+        return {"u00": u00, "y00": y00, "r00": r00, "t": t, "pad": pad, "k_step": k_step,
+                "rest": rest, "warnings": problems}
+
+    # criterion ------------------------------------------------------------------------------
+    def evaluate(self, data, controller: LinearController, theta: np.ndarray, step: dict | None = None,
+                 want_u: bool = False, precise: bool = False) -> dict[str, np.ndarray]:
+        """Virtual figures of every row of ``theta``: overshoot, settling, margins, feasibility.
+
+        ``precise`` evaluates in double precision (the reported figures); the optimiser's calls
+        use single precision.
+        """
+        step = step or self.step_data(data)
+        key = "model64" if precise else "model"
+        model = step.get(key)
+        if model is None or model.controller is not controller:
+            model = step[key] = VirtualLoop(step["u00"], step["y00"], step["r00"], controller, data.ts, self.hold,
+                                            single=not precise)
+        theta = np.atleast_2d(theta)
+        y, u, k = model.response(theta, want_u=want_u)
+        start = max(step["k_step"], step["pad"])
+        figs = step_figures(step["t"][start:], y[:, start:])
+        loop = model.g[None, :] * k
+        gm, pm = frequency_margins(loop, model.omega)
+        stable_inv = _zeros_inside(controller.numerators(theta), np.exp(-self.min_zero_decay * data.ts))
+        ok = stable_inv & np.all(np.isfinite(y), axis=1)
+        # A candidate whose loop has not settled within the half period wraps its tail around the
+        # periodic extension; its virtual response is then not its step response: refuse it.
+        step_size = max(float(np.abs(step["r00"][-1])), 1e-300)
+        ok &= model.last_residual <= self.rest_tolerance * step_size
+        if self.open_loop_unstable_poles:
+            full = np.concatenate([loop, np.conj(loop[:, ::-1])], axis=1)
+            ok &= nyquist_encirclements(full) == self.open_loop_unstable_poles
+        return {"y": y, "u": u, "overshoot_pct": figs["overshoot_pct"], "settling_time_s": figs["settling_time_s"],
+                "rise_time_s": figs["rise_time_s"], "gain_margin_db": gm, "phase_margin_deg": pm, "ok": ok}
+
+    def batch_cost(self, data, controller: LinearController, step: dict):
+        horizon = step["u00"].size * data.ts
+
+        def cost(theta: np.ndarray) -> np.ndarray:
+            ev = self.evaluate(data, controller, theta, step)
+            violation = (np.maximum(ev["overshoot_pct"] - self.max_overshoot_pct, 0.0) / max(self.max_overshoot_pct, 1e-9)
+                         + np.maximum(self.min_gain_margin_db - ev["gain_margin_db"], 0.0) / max(self.min_gain_margin_db, 1e-9)
+                         + np.maximum(self.min_phase_margin_deg - ev["phase_margin_deg"], 0.0) / max(self.min_phase_margin_deg, 1e-9))
+            ts_ = np.minimum(ev["settling_time_s"], horizon)
+            # feasible: the settling time; infeasible: worse than any feasible point, by how much it violates
+            c = np.where(violation > 0, horizon + horizon * violation, ts_)
+            return np.where(ev["ok"] & np.isfinite(c), c, PENALTY)
+
+        return cost
+
+    def resolve_bounds(self, controller: LinearController, theta0: np.ndarray) -> Bounds:
+        if self.bounds is not None:
+            return Bounds.from_config(self.bounds, controller.names, key="method.bounds")
+        if controller.bounds is not None:
+            return controller.bounds
+        try:
+            lo, hi = (float(v) for v in self.search_range)
+        except (TypeError, ValueError):
+            raise ConfigError("method.search_range", f"expected [lo, hi] multiples of the initial gains, got {self.search_range!r}") from None
+        if lo > hi:
+            raise ConfigError("method.search_range", f"lb > ub: {lo} > {hi}")
+        a, b = lo * np.asarray(theta0, dtype=float), hi * np.asarray(theta0, dtype=float)
+        return Bounds(np.minimum(a, b), np.maximum(a, b))
+
+    def tune(self, data, controller, optimiser, theta0, progress=None) -> TuningResult:
+        t0 = time.perf_counter()
+        if isinstance(optimiser, LeastSquares):
+            raise ConfigError("optimiser", "vtiger is a constrained non-linear search; use optimiser=pso or cmaes")
+        theta0 = np.asarray(theta0, dtype=float)
+        step = self.step_data(data)
+        init = self.evaluate(data, controller, theta0, step, precise=True)
+        if not init["ok"][0]:
+            raise ConfigError("acquire.initial_params", "the initial controller's inverse K^-1 is unstable (a zero "
+                                                        "of K outside the allowed region, assumption A4)")
+        bounds = self.resolve_bounds(controller, theta0)
+        res = optimiser.minimize(self.batch_cost(data, controller, step), theta0, bounds, progress=progress)
+        if res.cost >= PENALTY:
+            raise DataError("method", "no candidate satisfied A4 (stable K^-1) or gave a finite response")
+        best = self.evaluate(data, controller, res.x, step, want_u=True, precise=True)
+        elapsed = time.perf_counter() - t0
+        metrics = {"virtual_overshoot_pct": float(best["overshoot_pct"][0]),
+                   "virtual_settling_time_s": float(best["settling_time_s"][0]),
+                   "virtual_gain_margin_db": float(best["gain_margin_db"][0]),
+                   "virtual_phase_margin_deg": float(best["phase_margin_deg"][0]),
+                   "initial_virtual_overshoot_pct": float(init["overshoot_pct"][0]),
+                   "initial_virtual_settling_time_s": float(init["settling_time_s"][0]),
+                   "feasible": float(res.cost < step["u00"].size * data.ts),
+                   "n_evals": float(res.n_evals)}
+        pad = step["pad"]
+        return TuningResult(method=self.name, controller=controller, theta=np.asarray(res.x, dtype=float),
+                            names=controller.names, cost=float(res.cost), history=res.history, n_evals=res.n_evals,
+                            tune_time_s=elapsed, metrics=metrics,
+                            extras={"virtual_y": best["y"][0, pad:] + step["rest"][1],
+                                    "virtual_u": best["u"][0, pad:] + step["rest"][0],
+                                    "warnings": step["warnings"], "message": res.message})
+
+
+def _zeros_inside(nums: np.ndarray, radius: float) -> np.ndarray:
+    """Rows whose polynomial (ascending z⁻¹) has every root strictly inside |z| < radius."""
+    from methods.mvrft import stable_polynomials
+
+    return stable_polynomials(nums, margin=1.0 - radius) if radius < 1.0 else stable_polynomials(nums)
