@@ -448,12 +448,13 @@ class VTiger(Method):
         # A candidate whose loop has not settled within the half period wraps its tail around the
         # periodic extension; its virtual response is then not its step response: refuse it.
         step_size = max(float(np.abs(step["r00"][-1])), 1e-300)
-        ok &= model.last_residual <= self.rest_tolerance * step_size
+        wrap = model.last_residual / (self.rest_tolerance * step_size)
         if self.open_loop_unstable_poles:
             full = np.concatenate([loop, np.conj(loop[:, ::-1])], axis=1)
             ok &= nyquist_encirclements(full) == self.open_loop_unstable_poles
         return {"y": y, "u": u, "overshoot_pct": figs["overshoot_pct"], "settling_time_s": figs["settling_time_s"],
-                "rise_time_s": figs["rise_time_s"], "gain_margin_db": gm, "phase_margin_deg": pm, "ok": ok}
+                "rise_time_s": figs["rise_time_s"], "gain_margin_db": gm, "phase_margin_deg": pm, "ok": ok,
+                "a4": stable_inv, "wrap": wrap}
 
     def batch_cost(self, data, controller: LinearController, step: dict):
         horizon = step["u00"].size * data.ts
@@ -464,8 +465,10 @@ class VTiger(Method):
                          + np.maximum(self.min_gain_margin_db - ev["gain_margin_db"], 0.0) / max(self.min_gain_margin_db, 1e-9)
                          + np.maximum(self.min_phase_margin_deg - ev["phase_margin_deg"], 0.0) / max(self.min_phase_margin_deg, 1e-9))
             ts_ = np.minimum(ev["settling_time_s"], horizon)
-            # feasible: the settling time; infeasible: worse than any feasible point, by how much it violates
+            # feasible: the settling time; infeasible: worse than any feasible point, by how much it
+            # violates; not settled within the half period (wrap-around): worse still
             c = np.where(violation > 0, horizon + horizon * violation, ts_)
+            c = np.where(ev["wrap"] > 1, horizon * (10 + np.log10(ev["wrap"])), c)
             return np.where(ev["ok"] & np.isfinite(c), c, PENALTY)
 
         return cost
@@ -491,13 +494,18 @@ class VTiger(Method):
         theta0 = np.asarray(theta0, dtype=float)
         step = self.step_data(data)
         init = self.evaluate(data, controller, theta0, step, precise=True)
-        if not init["ok"][0]:
+        if not init["a4"][0]:
             raise ConfigError("acquire.initial_params", "the initial controller's inverse K^-1 is unstable (a zero "
                                                         "of K outside the allowed region, assumption A4)")
         bounds = self.resolve_bounds(controller, theta0)
         res = optimiser.minimize(self.batch_cost(data, controller, step), theta0, bounds, progress=progress)
         if res.cost >= PENALTY:
             raise DataError("method", "no candidate satisfied A4 (stable K^-1) or gave a finite response")
+        horizon = step["u00"].size * data.ts
+        if res.cost >= 10 * horizon:
+            raise DataError(data.meta.get("source", "data"),
+                            "no candidate's loop settles within the half period of the periodic extension: "
+                            "the step data is too short for V-Tiger (record longer, or raise method.hold)")
         best = self.evaluate(data, controller, res.x, step, want_u=True, precise=True)
         elapsed = time.perf_counter() - t0
         metrics = {"virtual_overshoot_pct": float(best["overshoot_pct"][0]),

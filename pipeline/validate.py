@@ -118,6 +118,35 @@ def initial_metrics(exp: Experiment, m: DiscreteTF | None) -> dict[str, float]:
     return out
 
 
+def predict_from_data(exp: Experiment, result: TuningResult, m: DiscreteTF | None) -> dict[str, float]:
+    """V-Tiger's virtual response of the tuned controller from step data, as ``predicted_*`` figures.
+
+    Only for a step reference (one change of r) and a controller without a compensator.
+    """
+    from methods.vtiger import VTiger
+
+    r = exp.r
+    changes = np.flatnonzero(np.abs(np.diff(r)) > 1e-12 * max(1.0, np.abs(r).max()))
+    if changes.size > 1 or result.extras.get("compensator") is not None:
+        return {}
+    vt = VTiger(rest_tolerance=np.inf)
+    try:
+        step = vt.step_data(exp)
+        ev = vt.evaluate(exp, result.controller, result.controller_theta, step, want_u=True, precise=True)
+    except Exception as err:  # noqa: BLE001 - a prediction is an extra; say why it is missing
+        log.warning("no virtual prediction from the recorded data: %s", err)
+        return {}
+    out = {"predicted_overshoot_pct": ev["overshoot_pct"][0], "predicted_settling_time_s": ev["settling_time_s"][0],
+           "predicted_rise_time_s": ev["rise_time_s"][0], "predicted_gain_margin_db": ev["gain_margin_db"][0],
+           "predicted_phase_margin_deg": ev["phase_margin_deg"][0]}
+    if m is not None:
+        y = ev["y"][0, step["pad"]:] + step["rest"][1]
+        j, _ = tracking_cost(y, exp.r, m)
+        if j is not None:
+            out["predicted_J"] = j
+    return {k: float(v) for k, v in out.items() if np.isfinite(v)}
+
+
 def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF | None,
              reference: np.ndarray | None = None, seed: int | None = None,
              is_step: bool | None = None, step_start: float | None = None, baseline: float = 0.0) -> Validation:
@@ -135,9 +164,14 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
     metrics.update(result.metrics)
     notes: list[str] = []
     c = result.controller_tf
+    notes.extend(result.extras.get("warnings", []))
     if not plant.simulated:
-        notes.append("recorded data without a simulator: no closed-loop validation run; "
-                     "figures are those of the data and the tuning only")
+        notes.append("recorded data without a simulator: no closed-loop validation run")
+        predicted = predict_from_data(exp, result, m)
+        if predicted:
+            metrics.update(predicted)
+            notes.append("predicted_* figures are the virtual closed-loop response of the tuned controller "
+                         "computed from the recorded step data (V-Tiger, eqs 7-9), not measurements")
         return Validation(metrics=metrics, loop=None, y_model=None, notes=notes)
     r = exp.r if reference is None else reference
     data = closed_loop(plant, c, r, seed, compensator=result.extras.get("compensator"))

@@ -1,0 +1,175 @@
+"""V-Tiger (v-tiger-virtual-time-response.txt): virtual responses, figures, margins, PSO, presets."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import cli
+from methods.controllers import pid
+from methods.errors import ConfigError
+from methods.optim.base import Bounds
+from methods.optim.pso import PSO
+from methods.transfer import discretise
+from methods.vtiger import (VTiger, frequency_margins, periodic_extension, step_figures, tail_continuation,
+                            virtual_response)
+from pipeline.experiment import Experiment
+from pipeline.loop import closed_loop, closed_loop_poles
+from plants.linear import LinearPlant
+
+TS = 0.01
+ZN = np.array([0.6, 0.6 / 1.5708, 0.6 * 0.3927])  # eq (22)
+G1 = ([64.0], [1.0, 8.0, 24.0, 32.0, 16.0])
+
+
+def g1_experiment(duration=100.0):
+    plant = LinearPlant(*G1, sample_time=TS)
+    n = int(duration / TS)
+    r = np.ones(n)
+    d = closed_loop(plant, pid(TS).tf(ZN), r)
+    return plant, Experiment(ts=TS, t=np.arange(n) * TS, r=r, u=d.u, y=d.y)
+
+
+def test_periodic_extension_eq2():
+    x = np.array([0.0, 1.0, 3.0, 4.0])
+    np.testing.assert_array_equal(periodic_extension(x), [0, 1, 3, 4, 4, 3, 1, 0])
+
+
+def test_tail_continuation_completes_an_exponential_tail():
+    k = np.arange(400)
+    x = 1.0 - 0.3 * 0.99 ** k
+    cont = tail_continuation(x, 2000)
+    np.testing.assert_allclose(cont, 1.0 - 0.3 * 0.99 ** np.arange(400, 2400), atol=1e-12)
+    np.testing.assert_array_equal(tail_continuation(np.ones(50), 5), np.ones(5))
+
+
+_plant, _exp = g1_experiment(100.0)
+_g = _plant.model
+
+
+@settings(max_examples=25, deadline=None)
+@given(kp=st.floats(0.0, 1.2), ki=st.floats(0.05, 0.76), kd=st.floats(0.0, 0.47))
+def test_virtual_response_equals_true_closed_loop(kp, ki, kd):
+    """For any stabilising PID that settles within the data, the virtual response is the true one."""
+    theta = np.array([kp, ki, kd])
+    c = pid(TS).tf(theta)
+    poles = closed_loop_poles(_g, c)
+    if np.max(np.abs(poles)) > 0.9985 or np.any(np.abs(np.roots(c.num_z)) >= 1):  # slower than ~7 s, or A4
+        return
+    vr = virtual_response(np.concatenate([[0.0], _exp.u]), np.concatenate([[0.0], _exp.y]),
+                          np.concatenate([[0.0], _exp.r]), pid(TS), theta, TS)
+    true = closed_loop(_plant, c, _exp.r)
+    np.testing.assert_allclose(vr.y[0, 1:], true.y, atol=1e-5)
+    np.testing.assert_allclose(vr.u[0, 1:], true.u, atol=1e-5 * max(1.0, np.abs(true.u).max()))
+
+
+def test_step_figures_equal_python_control():
+    import control
+
+    t = np.arange(3000) * TS
+    rng = np.random.default_rng(0)
+    ys = []
+    for _ in range(6):
+        z, w = rng.uniform(0.2, 0.9), rng.uniform(1, 4)
+        ys.append(1 - np.exp(-z * w * t) * (np.cos(w * np.sqrt(1 - z * z) * t) + z / np.sqrt(1 - z * z) * np.sin(w * np.sqrt(1 - z * z) * t)))
+    figs = step_figures(t, np.array(ys))
+    for i, y in enumerate(ys):
+        info = control.step_info(y, timepts=t, final_output=float(np.mean(y[-60:])))
+        assert figs["overshoot_pct"][i] == pytest.approx(info["Overshoot"], rel=1e-9)
+        assert figs["settling_time_s"][i] == pytest.approx(info["SettlingTime"])
+        assert figs["rise_time_s"][i] == pytest.approx(info["RiseTime"])
+
+
+def test_frequency_margins_equal_python_control():
+    import control
+
+    w = np.logspace(-2, np.log10(np.pi / TS * 0.999), 6000)
+    for theta in (ZN, np.array([0.36, 0.25, 0.2]), np.array([1.0, 0.5, 0.1])):
+        c = pid(TS).tf(theta)
+        lw = _g.freqresp(w) * c.freqresp(w)
+        gm, pm = frequency_margins(lw[None, :], w)
+        ref_gm, ref_pm, *_ = control.stability_margins(control.frd(lw, w))
+        assert gm[0] == pytest.approx(20 * np.log10(ref_gm), abs=0.02)
+        assert pm[0] == pytest.approx(ref_pm, abs=0.05)
+
+
+def test_pso_deterministic_bounded_and_quiet(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    root = logging.getLogger()
+    handlers = list(root.handlers)
+    cost = lambda x: np.sum((x - np.array([0.3, -0.2])) ** 2, axis=1)  # noqa: E731
+    b = Bounds(np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    a = PSO(n_particles=20, iters=40, seed=3).minimize(cost, np.zeros(2), b)
+    again = PSO(n_particles=20, iters=40, seed=3).minimize(cost, np.zeros(2), b)
+    np.testing.assert_array_equal(a.x, again.x)
+    np.testing.assert_allclose(a.x, [0.3, -0.2], atol=1e-2)
+    assert np.all(np.diff(a.history) <= 0) and a.history.size == 40
+    assert root.handlers == handlers  # pyswarms did not reconfigure the root logger
+    assert not os.listdir(tmp_path)  # nor write report.log here
+    with pytest.raises(ConfigError, match="bounds: lb > ub"):
+        Bounds.from_config({"lb": [1, 0], "ub": [0, 1]}, ["KP", "KI"])
+    with pytest.raises(ConfigError, match="PSO needs finite lb and ub"):
+        PSO().minimize(cost, np.zeros(2), None)
+
+
+def test_vtiger_on_g1_true_loop_meets_the_constraints(run):
+    doc, out = run("plant=g1", "method=vtiger", "data.duration=60", "optimiser.iters=25")
+    assert doc["status"] == "ok", doc["error"]
+    m = doc["metrics"]
+    assert m["virtual_error_max"] < 1e-5
+    assert m["overshoot_pct"] <= 3.0 and m["gain_margin_db"] >= 3.0 and m["phase_margin_deg"] >= 20.0
+    assert m["settling_time_s"] < m["initial_virtual_settling_time_s"]
+    assert m["virtual_settling_time_s"] == pytest.approx(m["settling_time_s"], abs=0.011)
+    assert m["virtual_gain_margin_db"] == pytest.approx(m["gain_margin_db"], abs=0.05)
+
+
+def test_vtiger_warns_on_unsteady_data_and_refuses_on_request(run, capsys):
+    doc, _ = run("plant=g1", "method=vtiger", "data.duration=3", "optimiser.iters=3", expect_fail=True)
+    assert "the step data is too short for V-Tiger" in doc["error"]
+    doc, _ = run("plant=g1", "method=vtiger", "data.duration=4", "optimiser.iters=3", "method.rest_tolerance=1")
+    assert doc["status"] == "ok", doc["error"]
+    assert any("not in steady state at its end" in n for n in doc["notes"])
+    doc, _ = run("plant=g1", "method=vtiger", "data.duration=3", "method.require_steady_state=true",
+                 expect_fail=True)
+    assert "y00 is not in steady state at its end" in doc["error"] or "u00 is not" in doc["error"]
+
+
+@pytest.mark.parametrize("overrides,match", [
+    (["acquire.initial_params={KP:0.3,KI:0.2,KD:-0.002}"], "inverse K^-1 is unstable"),
+    (["method.bounds={lb:[1,0,0],ub:[0,1,1]}"], "method.bounds: lb > ub for KP"),
+    (["optimiser=least_squares"], "optimiser: vtiger is a constrained non-linear search"),
+    (["method.length_s=-1"], "method.length_s: must be a positive number"),
+])
+def test_vtiger_bad_input(run, capsys, overrides, match):
+    doc, _ = run("plant=g1", "method=vtiger", "data.duration=20", *overrides, expect_fail=True)
+    assert match in doc["error"], doc["error"]
+
+
+def test_virtual_prediction_for_recorded_step_data(run):
+    """Any method's tuned controller on recorded step data gets predicted figures, labelled so."""
+    doc, out = run("plant=g1", "data.duration=40")
+    rec, _ = run("plant=recorded", f"plant.path={out / 'experiment.csv'}")
+    assert rec["status"] == "ok", rec["error"]
+    assert rec["metrics"]["predicted_settling_time_s"] == pytest.approx(doc["metrics"]["settling_time_s"], abs=0.02)
+    assert rec["metrics"]["predicted_overshoot_pct"] == pytest.approx(doc["metrics"]["overshoot_pct"], abs=0.05)
+    assert any("predicted" in n for n in rec["notes"])
+
+
+@pytest.mark.slow
+def test_g1_g9_claims_on_the_true_loop(tmp_path):
+    res = cli("pipeline", "-m", "experiment=vtiger_g1_g9", "hydra/launcher=joblib", cwd=tmp_path, timeout=900)
+    assert res.returncode == 0, res.stderr[-3000:]
+    docs = [json.loads(p.read_text()) for p in tmp_path.glob("outputs/multirun/*/*/*/summary.json")]
+    assert len(docs) == 9
+    for d in docs:
+        m = d["metrics"]
+        assert m["overshoot_pct"] <= 3.0, d["plant"]
+        assert m["settling_time_s"] < m["initial_virtual_settling_time_s"], d["plant"]
+        assert m["gain_margin_db"] >= 3.0 and m["phase_margin_deg"] >= 20.0, d["plant"]
+        assert m["virtual_error_max"] < 2e-3, d["plant"]
