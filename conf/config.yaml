@@ -20,9 +20,12 @@ acquire:
   # Gains of the initial controller, named as in the controller group, e.g. {KP: 4, KI: 0.1, KD: 1}.
   # null: the controller group's own initial_params (the Ziegler–Nichols PID of v-tiger eq (22)).
   initial_params: null
+  warmup_s: 0.0           # run the loop this long at r(0) first (reach an operating point), record after
+  repeats: 1              # repeated runs with independent noise (for prefilter average_repeats)
 
 validate:
   reference: null         # a data-source config for the validation run; null: the experiment's own
+  repeats: 1              # average this many validation runs (time-synchronous), like acquire.repeats
 
 tracking:
   enabled: true

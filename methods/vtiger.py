@@ -100,10 +100,13 @@ def steady_state_problems(x: np.ndarray, name: str, fraction: float = 0.05, tol:
     span = float(np.max(x) - np.min(x))
     if span == 0:
         return []
-    m = max(2, int(fraction * x.size))
+    m = max(4, int(fraction * x.size))
     out = []
     for where, seg in (("start", x[:m]), ("end", x[-m:])):
-        drift = float(np.max(seg) - np.min(seg))
+        # the range of the segment after a short moving average (robust to measurement noise)
+        w = max(1, m // 8)
+        smooth = np.convolve(seg, np.ones(w) / w, mode="valid")
+        drift = float(np.ptp(smooth))
         if drift > tol * span:
             out.append(f"{name} is not in steady state at its {where} (varies by {100 * drift / span:.1f} % of its "
                        f"range over the {where}ing {100 * fraction:.0f} %; assumption A6)")
@@ -412,7 +415,8 @@ class VTiger(Method):
         problems = []
         for name, x in (("u00", u00), ("y00", y00)):
             span = float(np.ptp(x)) or 1.0
-            if k_step > 1 and np.ptp(x[:k_step]) > 0.01 * span:
+            pre = x[:k_step]
+            if k_step > 3 and abs(np.mean(pre[k_step // 2:]) - np.mean(pre[: k_step // 2])) > 0.01 * span:
                 problems.append(f"{name} is not at rest before the step (assumption A6)")
             problems += [p for p in steady_state_problems(x, name) if "its end" in p]
         if problems and self.require_steady_state:
@@ -468,7 +472,7 @@ class VTiger(Method):
             # feasible: the settling time; infeasible: worse than any feasible point, by how much it
             # violates; not settled within the half period (wrap-around): worse still
             c = np.where(violation > 0, horizon + horizon * violation, ts_)
-            c = np.where(ev["wrap"] > 1, horizon * (10 + np.log10(ev["wrap"])), c)
+            c = np.where(ev["wrap"] > 1, horizon * (10 + np.log10(np.maximum(ev["wrap"], 1.0))), c)
             return np.where(ev["ok"] & np.isfinite(c), c, PENALTY)
 
         return cost

@@ -23,7 +23,8 @@ IV_SEED_OFFSET = 7919
 
 def acquire(plant: Plant, source: Signal | None, controller: LinearController | None, theta0: np.ndarray | None,
             loop: str = "closed", seed: int | None = None, instrument: bool = False,
-            base_dir: Path | None = None, theta0_key: str = "acquire.initial_params") -> Experiment:
+            base_dir: Path | None = None, theta0_key: str = "acquire.initial_params", warmup_s: float = 0.0,
+            repeats: int = 1) -> Experiment:
     """Run (or read) the initial experiment.
 
     Parameters
@@ -42,6 +43,12 @@ def acquire(plant: Plant, source: Signal | None, controller: LinearController | 
         Also run a second experiment with the same input and independent noise (``y_iv``).
     theta0_key : str
         Config key of ``theta0``, named in errors.
+    warmup_s : float
+        Run the loop this long at the reference's initial value first and record only what follows
+        (an operating point reached before the experiment, as on a real machine).
+    repeats : int
+        Run the experiment this many times with independent noise (seeds seed, seed + 1, ...); the
+        runs are kept for time-synchronous averaging.
     """
     if isinstance(plant, RecordedPlant):
         exp = plant.load(base_dir)
@@ -54,11 +61,17 @@ def acquire(plant: Plant, source: Signal | None, controller: LinearController | 
         raise ConfigError("data", "a simulated plant needs a data source (data=step|sinusoid|square|prbs|...)")
     ts = plant.sample_time
     t, sig = source.generate(ts)
+    if not isinstance(repeats, int) or repeats < 1:
+        raise ConfigError("acquire.repeats", f"must be a whole number >= 1, got {repeats!r}")
+    if not warmup_s >= 0:
+        raise ConfigError("acquire.warmup_s", f"must be non-negative, got {warmup_s!r}")
+    n_warm = int(round(warmup_s / ts))
     if loop == "open":
         if not plant.is_open_loop_stable():
             raise ConfigError("acquire.loop", f"plant {plant.name} is unstable in open loop; "
                                               "use acquire.loop=closed with a stabilising initial controller")
         data = open_loop(plant, sig, seed)
+        c0 = None
     else:
         if controller is None or theta0 is None:
             raise ConfigError(theta0_key, "a closed-loop experiment needs the initial controller's gains "
@@ -71,10 +84,16 @@ def acquire(plant: Plant, source: Signal | None, controller: LinearController | 
             if radius >= 1.0 + 1e-9:
                 raise ConfigError(theta0_key, "the initial controller does not stabilise the plant "
                                               f"(closed-loop pole radius {radius:.4f})")
-        data = closed_loop(plant, c0, sig, seed)
+        data = run_loop(plant, c0, sig, seed, n_warm)
         if not (np.all(np.isfinite(data.y)) and np.max(np.abs(data.y)) < 1e12):
             raise ConfigError(theta0_key, "the initial controller does not stabilise the plant "
                                           "(the initial experiment diverged)")
+    u_runs = y_runs = None
+    if repeats > 1:
+        base = seed if seed is not None else getattr(plant, "seed", 0) or 0
+        runs = [data] + [run_loop(plant, c0, sig, base + i, n_warm) if c0 is not None else open_loop(plant, sig, base + i)
+                         for i in range(1, repeats)]
+        u_runs, y_runs = np.array([d.u for d in runs]), np.array([d.y for d in runs])
     y_iv = None
     if instrument:
         if not plant.is_open_loop_stable():
@@ -83,7 +102,19 @@ def acquire(plant: Plant, source: Signal | None, controller: LinearController | 
         iv_seed = (seed if seed is not None else getattr(plant, "seed", 0) or 0) + IV_SEED_OFFSET
         y_iv = open_loop(plant, data.u, iv_seed).y
     meta = {"plant": plant.name, "loop": loop, "source": "data", "signal": source.name, "recorded": False,
+            "repeats": repeats, "warmup_s": float(warmup_s),
             "is_step": bool(source.is_step), "step_start": float(source.start), "step_amplitude": float(source.amplitude),
             "offset": float(source.offset)}
     log.info("acquired %d samples (%s loop, %s) from plant %s", t.size, loop, source.name, plant.name)
-    return Experiment(ts=ts, t=t, r=data.r, u=data.u, y=data.y, y_iv=y_iv, meta=meta)
+    return Experiment(ts=ts, t=t, r=data.r, u=data.u, y=data.y, y_iv=y_iv, meta=meta, u_runs=u_runs, y_runs=y_runs)
+
+
+def run_loop(plant: Plant, controller, r: np.ndarray, seed, n_warm: int = 0, compensator=None):
+    """The closed loop on ``r``, after ``n_warm`` samples at r(0) that are run but not returned."""
+    from pipeline.loop import LoopData
+
+    if n_warm <= 0:
+        return closed_loop(plant, controller, r, seed, compensator=compensator)
+    full = np.concatenate([np.full(n_warm, r[0]), r])
+    d = closed_loop(plant, controller, full, seed, compensator=compensator)
+    return LoopData(r=d.r[n_warm:], u=d.u[n_warm:], y=d.y[n_warm:])

@@ -126,11 +126,43 @@ def table1_sweep() -> list[tuple[str, str, str]]:
     return [("Table-1 sweep, 21 jobs, joblib on 2 workers", f"{t:.1f} s", "≤ 30 s")]
 
 
+def vtiger_nine() -> list[tuple[str, str, str]]:
+    """The nine V-Tiger tune stages of the G1–G9 preset (100 s step data, PSO 40 × 60), one after another."""
+    import numpy as np
+    from omegaconf import OmegaConf
+
+    from methods.controllers import pid
+    from methods.optim.pso import PSO
+    from methods.vtiger import VTiger
+    from pipeline.experiment import Experiment
+    from pipeline.loop import closed_loop
+    from plants.linear import LinearPlant
+
+    conf = Path(__file__).resolve().parents[1] / "conf" / "plant"
+    ts, n = 0.01, 10000
+    zn = np.array([0.6, 0.381971, 0.23562])
+    total, worst = 0.0, ("", 0.0)
+    for i in range(1, 10):
+        spec = OmegaConf.load(conf / f"g{i}.yaml")
+        plant = LinearPlant(list(spec.num), list(spec.den), sample_time=ts)
+        c = pid(ts)
+        d = closed_loop(plant, c.tf(zn), np.ones(n))
+        exp = Experiment(ts=ts, t=np.arange(n) * ts, r=np.ones(n), u=d.u, y=d.y)
+        t0 = time.perf_counter()
+        VTiger().tune(exp, c, PSO(seed=0), zn)
+        dt = time.perf_counter() - t0
+        total += dt
+        worst = max(worst, (f"g{i}", dt), key=lambda w: w[1])
+    return [("V-Tiger, nine tune stages G1–G9 (100 s data, PSO 40 × 60)", f"{total:.1f} s (slowest {worst[0]}: "
+             f"{worst[1]:.2f} s)", "≤ 3 s (naive prototype: 16.6 s per plant)")]
+
+
 BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("vrft", vrft_scaling, False),
     ("end_to_end", end_to_end, True),
     ("mvrft_d", mvrft_d_case1, False),
     ("table1", table1_sweep, True),
+    ("vtiger", vtiger_nine, False),
 ]
 
 

@@ -24,6 +24,9 @@ class Experiment:
         Output of a second experiment with the same input and independent noise, for instruments.
     meta : dict
         Plant name, loop (closed/open), operating point, repeat count, source file, ...
+    u_runs, y_runs : ndarray (R, N), optional
+        Every run of a repeated experiment (u, y hold the first); the ``average_repeats`` prefilter
+        step replaces u, y by their time-synchronous average.
     """
 
     ts: float
@@ -33,6 +36,8 @@ class Experiment:
     y: np.ndarray
     y_iv: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
+    u_runs: np.ndarray | None = None
+    y_runs: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = self.t.size

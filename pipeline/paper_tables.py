@@ -68,4 +68,25 @@ def table1(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     return perf.reset_index(), gains
 
 
-LAYOUTS = {"table1": table1}
+def vtiger(df: pd.DataFrame) -> tuple[pd.DataFrame]:
+    """Per plant: the ZN loop's figures (virtual, from the data), V-Tiger's virtual and true figures,
+    the gains and the true margins (v-tiger-virtual-time-response.txt, section 3)."""
+    if df.empty:
+        raise SystemExit("error: no runs: run `python -m pipeline -m experiment=vtiger_g1_g9` first")
+    df = df[df["tags.choice.method"] == "vtiger"]
+    cols = {
+        "ZN overshoot %": "metrics.initial_virtual_overshoot_pct", "ZN settling s": "metrics.initial_virtual_settling_time_s",
+        "virtual overshoot %": "metrics.virtual_overshoot_pct", "true overshoot %": "metrics.overshoot_pct",
+        "virtual settling s": "metrics.virtual_settling_time_s", "true settling s": "metrics.settling_time_s",
+        "max |y - y_virtual|": "metrics.virtual_error_max", "GM dB": "metrics.gain_margin_db",
+        "PM deg": "metrics.phase_margin_deg", "KP": "metrics.param.KP", "KI": "metrics.param.KI",
+        "KD": "metrics.param.KD", "tune s": "metrics.tune_time_s",
+    }
+    present = {k: v for k, v in cols.items() if v in df}
+    out = df.groupby("tags.choice.plant")[list(present.values())].mean()
+    out.columns = list(present)
+    out.index.name = "plant"
+    return (out.reset_index(),)
+
+
+LAYOUTS = {"table1": table1, "vtiger": vtiger}

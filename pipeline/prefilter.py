@@ -5,7 +5,9 @@ A method's config lists its steps in ``method.prefilter``, each a name or ``{nam
 * ``remove_offset``: subtract the operating point (the mean of the first ``samples`` samples of
   r, u and y; the data must start in steady state);
 * ``lowpass``: the same causal Butterworth filter (``order``, ``cutoff_hz``) on r, u and y, which
-  keeps the input/output relation of a linear plant.
+  keeps the input/output relation of a linear plant;
+* ``average_repeats``: the time-synchronous average of the runs of a repeated experiment
+  (``acquire.repeats``), as the V-Tiger paper's DC-motor experiment averages 50.
 
 Later methods add their own steps to :data:`STEPS` (time-synchronous averaging, periodic extension).
 """
@@ -43,7 +45,15 @@ def lowpass(exp: Experiment, cutoff_hz: float, order: int = 2) -> Experiment:
     return exp.with_(r=f(exp.r), u=f(exp.u), y=f(exp.y), y_iv=f(exp.y_iv))
 
 
-STEPS: dict[str, Step] = {"remove_offset": remove_offset, "lowpass": lowpass}
+def average_repeats(exp: Experiment) -> Experiment:
+    """Time-synchronous average of the repeated runs (the noise falls as 1/√R)."""
+    if exp.u_runs is None or exp.y_runs is None:
+        raise ConfigError("", "average_repeats needs a repeated experiment (acquire.repeats > 1)")
+    meta = dict(exp.meta, averaged_runs=int(exp.y_runs.shape[0]))
+    return exp.with_(u=exp.u_runs.mean(axis=0), y=exp.y_runs.mean(axis=0), meta=meta)
+
+
+STEPS: dict[str, Step] = {"remove_offset": remove_offset, "lowpass": lowpass, "average_repeats": average_repeats}
 
 
 def prefilter(exp: Experiment, steps: Sequence[Any] | None) -> Experiment:

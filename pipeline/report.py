@@ -132,7 +132,7 @@ def to_markdown(df: pd.DataFrame, digits: int = 4) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pipeline.report", description=__doc__.splitlines()[0])
     ap.add_argument("layout", nargs="?", default="runs",
-                    help="runs (default: grouped by choices) or a paper layout: table1")
+                    help="runs (default: grouped by choices) or a paper layout: table1, vtiger")
     ap.add_argument("--uri", help="tracking URI (default: $MLFLOW_TRACKING_URI or ./outputs/mlflow.db)")
     ap.add_argument("--experiment", default=DEFAULT_EXPERIMENT)
     ap.add_argument("--sweep", help="parent run id of a sweep, or 'latest'")

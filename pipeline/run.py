@@ -130,7 +130,8 @@ def execute(cfg: DictConfig, out_dir: Path, launch_dir: Path, progress=None) -> 
     theta0 = _initial_theta(cfg, controller) if controller is not None else None
     exp = acquire(plant, comps.source, controller, theta0, loop=loop, seed=getattr(plant, "seed", seed),
                   instrument=bool(getattr(comps.method, "requires_instrument", False)), base_dir=launch_dir,
-                  theta0_key=initial_params_key(cfg))
+                  theta0_key=initial_params_key(cfg), warmup_s=float(cfg.acquire.get("warmup_s", 0.0) or 0.0),
+                  repeats=int(cfg.acquire.get("repeats", 1) or 1))
     if controller is None:
         controller = make_controller(comps.controller_factory, exp.ts)
         theta0 = _initial_theta(cfg, controller)
@@ -161,7 +162,9 @@ def execute(cfg: DictConfig, out_dir: Path, launch_dir: Path, progress=None) -> 
         if reference.size != exp.n:
             raise ConfigError("validate.reference.duration", "must give as many samples as the initial experiment")
     vseed = (getattr(plant, "seed", seed) or 0) + VALIDATION_SEED_OFFSET
-    val = validate(plant, exp, result, m, reference=reference, seed=vseed)
+    val = validate(plant, exp, result, m, reference=reference, seed=vseed, data=data,
+                   warmup_s=float(cfg.acquire.get("warmup_s", 0.0) or 0.0),
+                   repeats=int(cfg.validate.get("repeats", 1) or 1) if "validate" in cfg else 1)
     val.metrics["validate_time_s"] = time.perf_counter() - t0
     val.metrics["acquire_time_s"] = state["acquire_time_s"]
     val.metrics["total_time_s"] = time.perf_counter() - t_start

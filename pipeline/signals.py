@@ -11,6 +11,7 @@ array([0., 0., 2., 2., 2.])
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -31,12 +32,16 @@ class Signal:
         Time before which the signal equals ``offset``.
     offset : float
         Constant added to the whole signal (an operating point).
+    filter : mapping, optional
+        A transfer function the signal (about its offset) is filtered with, e.g. the reference
+        filter 0.1/(1 − 0.9z⁻¹) of the V-Tiger DC-motor experiment: ``{num: [0.1, 0], den: [1, -0.9], ts: 0.01}``.
     """
 
     amplitude: float = 1.0
     duration: float = 10.0
     start: float = 0.0
     offset: float = 0.0
+    filter: Any = None
     name = "signal"
     #: True if a step-response metric (overshoot, settling time) applies to this reference.
     is_step = False
@@ -62,7 +67,12 @@ class Signal:
         t = self.time(ts)
         tau = t - self.start
         on = tau >= -1e-9 * ts
-        return t, self.offset + np.where(on, self.shape(np.maximum(tau, 0.0), ts), 0.0)
+        x = np.where(on, self.shape(np.maximum(tau, 0.0), ts), 0.0)
+        if self.filter is not None:
+            from methods.transfer import tf_from_config
+
+            x = tf_from_config(self.filter, ts, key="filter").filter(x)
+        return t, self.offset + x
 
     def shape(self, tau: np.ndarray, ts: float) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -19,7 +19,7 @@ import numpy as np
 from methods.base import TuningResult
 from methods.transfer import DiscreteTF
 from pipeline.experiment import Experiment
-from pipeline.loop import LoopData, closed_loop, closed_loop_poles
+from pipeline.loop import LoopData, closed_loop_poles
 from plants.base import Plant
 
 log = logging.getLogger(__name__)
@@ -149,7 +149,8 @@ def predict_from_data(exp: Experiment, result: TuningResult, m: DiscreteTF | Non
 
 def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF | None,
              reference: np.ndarray | None = None, seed: int | None = None,
-             is_step: bool | None = None, step_start: float | None = None, baseline: float = 0.0) -> Validation:
+             is_step: bool | None = None, step_start: float | None = None, data: Experiment | None = None,
+             warmup_s: float = 0.0, repeats: int = 1) -> Validation:
     """Run the tuned loop on ``plant`` and compute its metrics.
 
     Parameters
@@ -158,8 +159,21 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         Reference of the validation run (default: that of the initial experiment).
     seed : int, optional
         Noise seed of the validation run.
+    data : Experiment, optional
+        The prefiltered data the method saw (its operating point maps a virtual prediction back).
+    warmup_s : float
+        The loop runs this long at r(0) before the validation run is recorded (as acquire did).
+    repeats : int
+        Average this many validation runs with independent noise (time-synchronous, like the data).
     """
     metrics = initial_metrics(exp, m)
+    if exp.meta.get("is_step") and exp.meta.get("loop") == "closed":
+        # the initial controller's own step figures (from the averaged data when the runs were repeated)
+        src = data if data is not None and data.meta.get("averaged_runs") else exp
+        start = exp.meta.get("step_start", 0.0)
+        k0 = int(np.searchsorted(exp.t, start - 1e-12))
+        base = float(np.mean(src.y[:k0])) if k0 > 0 else 0.0
+        metrics.update({f"initial_{k}": v for k, v in step_metrics(exp.t, src.y, start, base).items()})
     metrics["tune_time_s"] = float(result.tune_time_s)
     metrics.update(result.metrics)
     notes: list[str] = []
@@ -173,8 +187,17 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
             notes.append("predicted_* figures are the virtual closed-loop response of the tuned controller "
                          "computed from the recorded step data (V-Tiger, eqs 7-9), not measurements")
         return Validation(metrics=metrics, loop=None, y_model=None, notes=notes)
+    from pipeline.acquire import run_loop
+
     r = exp.r if reference is None else reference
-    data = closed_loop(plant, c, r, seed, compensator=result.extras.get("compensator"))
+    pref = data
+    n_warm = int(round(warmup_s / exp.ts))
+    comp = result.extras.get("compensator")
+    data = run_loop(plant, c, r, seed, n_warm, compensator=comp)
+    if repeats > 1:
+        runs = [data] + [run_loop(plant, c, r, (seed or 0) + 1000 * i, n_warm, compensator=comp) for i in range(1, repeats)]
+        data = LoopData(r=data.r, u=np.mean([d.u for d in runs], axis=0), y=np.mean([d.y for d in runs], axis=0))
+        notes.append(f"validation figures are from the time-synchronous average of {repeats} runs")
     j, yd = tracking_cost(data.y, data.r, m)
     if j is not None:
         metrics["J"] = j
@@ -182,13 +205,16 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         notes.append("the tuned closed loop diverged in simulation: J is not defined")
     if (exp.meta.get("is_step") if is_step is None else is_step):
         start = exp.meta.get("step_start", 0.0) if step_start is None else step_start
+        k0 = int(np.searchsorted(exp.t, start - 1e-12))
+        baseline = float(np.mean(data.y[:k0])) if k0 > 0 else 0.0  # the operating point before the step
         metrics.update(step_metrics(exp.t, data.y, start, baseline))
     metrics.update(effort(data.u))
     virtual = result.extras.get("virtual_y")
     if virtual is not None and reference is None:
         # the method's prediction of this very loop from the one-shot data (V-Tiger)
+        offset = float(((pref.meta if pref is not None else {}).get("operating_point") or {}).get("y", 0.0))
         n = min(virtual.size, data.y.size)
-        metrics["virtual_error_max"] = float(np.max(np.abs(data.y[:n] - virtual[:n])))
+        metrics["virtual_error_max"] = float(np.max(np.abs(data.y[:n] - (virtual[:n] + offset))))
     g = plant.linear_model()
     if g is not None:
         metrics.update(loop_metrics(g, c))

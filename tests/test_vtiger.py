@@ -132,7 +132,7 @@ def test_vtiger_on_g1_true_loop_meets_the_constraints(run):
 def test_vtiger_warns_on_unsteady_data_and_refuses_on_request(run, capsys):
     doc, _ = run("plant=g1", "method=vtiger", "data.duration=3", "optimiser.iters=3", expect_fail=True)
     assert "the step data is too short for V-Tiger" in doc["error"]
-    doc, _ = run("plant=g1", "method=vtiger", "data.duration=4", "optimiser.iters=3", "method.rest_tolerance=1")
+    doc, _ = run("plant=g1", "method=vtiger", "data.duration=1.5", "optimiser.iters=3", "method.rest_tolerance=1")
     assert doc["status"] == "ok", doc["error"]
     assert any("not in steady state at its end" in n for n in doc["notes"])
     doc, _ = run("plant=g1", "method=vtiger", "data.duration=3", "method.require_steady_state=true",
@@ -173,3 +173,20 @@ def test_g1_g9_claims_on_the_true_loop(tmp_path):
         assert m["settling_time_s"] < m["initial_virtual_settling_time_s"], d["plant"]
         assert m["gain_margin_db"] >= 3.0 and m["phase_margin_deg"] >= 20.0, d["plant"]
         assert m["virtual_error_max"] < 2e-3, d["plant"]
+
+
+def test_dc_motor_preset(run):
+    """Without noise and quantisation the virtual response is exact and V-Tiger beats ZN on the true
+    loop; with them (the preset) the run completes and reports both."""
+    doc, _ = run("experiment=vtiger_dc_motor", "plant=dc_motor", "method=vtiger", "plant.input_bits=0",
+                 "plant.noise_std_rpm=0", "plant.adc_bits=0", "acquire.repeats=1", "validate.repeats=1",
+                 "optimiser.iters=20", "method.prefilter=[remove_offset]")
+    assert doc["status"] == "ok", doc["error"]
+    m = doc["metrics"]
+    assert m["virtual_error_max"] < 1e-6
+    assert m["settling_time_s"] < m["initial_settling_time_s"]
+    assert m["overshoot_pct"] <= 3.0
+    doc, _ = run("experiment=vtiger_dc_motor", "plant=dc_motor", "method=vtiger", "acquire.repeats=5",
+                 "validate.repeats=5", "optimiser.iters=5")
+    assert doc["status"] == "ok", doc["error"]
+    assert "initial_overshoot_pct" in doc["metrics"] and "virtual_error_max" in doc["metrics"]

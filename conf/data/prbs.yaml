@@ -6,3 +6,4 @@ seed: ${seed}
 start: 0.0
 duration: 30.0
 offset: 0.0
+filter: null              # a transfer function the signal is filtered with (about its offset)

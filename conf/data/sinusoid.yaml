@@ -6,3 +6,4 @@ phase: 0.0                # degrees
 start: 0.0
 duration: 2.0
 offset: 0.0
+filter: null              # a transfer function the signal is filtered with (about its offset)

@@ -1,0 +1,28 @@
+# @package _global_
+# Section 4 of v-tiger-virtual-time-response.txt: the DC motor's speed stepped from 20 to 30 rpm around
+# its operating point, the reference filtered by 0.1/(1 - 0.9 z^-1), 50 noisy runs averaged
+# time-synchronously, the ZN PID as initial controller, V-Tiger by PSO within 0 .. 2x ZN.
+#   python -m pipeline experiment=vtiger_dc_motor
+defaults:
+  - override /plant: dc_motor
+  - override /method: vtiger
+
+data:
+  offset: 20.0              # rpm: the operating point
+  amplitude: 10.0           # rpm: 20 -> 30
+  start: 1.0                # s of steady operation before the step
+  duration: 6.0             # 1 s before + 5 s after the step (the paper measured 5 s)
+  filter: {num: [0.1, 0.0], den: [1.0, -0.9], ts: 0.01}
+
+acquire:
+  warmup_s: 5.0             # reach 20 rpm before recording
+  repeats: 50
+  # ZN by the ultimate-sensitivity method on the motor's linear model (Ku = 0.468 V/rpm, Tu = 0.0712 s):
+  # KP = 0.6 Ku, KI = KP / (Tu / 2), KD = KP Tu / 8
+  initial_params: {KP: 0.281, KI: 7.89, KD: 0.0025}
+
+validate:
+  repeats: 50
+
+method:
+  prefilter: [average_repeats, remove_offset]

@@ -1,0 +1,20 @@
+# Geared DC motor speed loop of v-tiger-virtual-time-response.txt, section 4 (parameters and their
+# reasons in plants/dc_motor.py). Speed in rpm at the output shaft, input in volts.
+defaults:
+  - /data@_global_.data: step
+  - /controller@_global_.controller: pid
+
+_target_: plants.dc_motor.DCMotor
+name: dc_motor
+sample_time: 0.01
+gain_rpm_per_v: 25.0        # output-shaft rpm per volt beyond the friction voltage
+tau_mech: 0.06              # mechanical time constant, s
+tau_elec: 0.003             # armature L/R, s
+friction_v: 0.4             # Coulomb friction as an input dead band, V
+tau_fv: 0.02                # F/V converter ripple filter, s
+input_limits: [0.0, 5.0]    # power supply range, V
+input_bits: 8               # PWM resolution
+adc_bits: 12
+adc_range_rpm: 100.0        # ADC full scale in rpm
+noise_std_rpm: 0.3          # encoder pulse-rate ripple and noise after the F/V converter, rpm
+seed: ${seed}

@@ -1,0 +1,95 @@
+"""Geared DC motor speed loop: the experiment of section 4 of v-tiger-virtual-time-response.txt.
+
+The paper's set-up: a geared DC motor (Bringsmart JGA25-371, 1:21.3), an encoder of 12 counts per
+motor revolution read through an F/V converter (NJM4151) and a 12-bit ADC, input limited to
+0–5 V and quantised to 8 bits (PWM), t_s = 0.01 s. The paper gives no motor constants; the values
+below are those of a small 12 V gear motor of this type run at 5 V, chosen so that the paper's
+operating point (20 → 30 rpm at the output shaft) needs about 1–1.5 V:
+
+* ``gain_rpm_per_v`` 25 rpm/V at the output shaft beyond the friction voltage, with the mechanical
+  time constant ``tau_mech`` 60 ms and the electrical ``tau_elec`` 3 ms (armature L/R);
+* ``friction_v`` 0.4 V: the Coulomb friction the driver must overcome before the shaft turns (a
+  dead band at the input, far below the operating point);
+* the F/V converter's ripple filter, first order with ``tau_fv`` 20 ms, then the ADC: 12 bits over
+  ``adc_range_rpm`` 0–100 rpm (0.024 rpm per count);
+* the encoder's pulse-rate ripple and electrical noise after the F/V converter: white noise of
+  ``noise_std_rpm`` 0.3 rpm (the pulse rate at 25 rpm is only ≈ 106 Hz against a 100 Hz sample
+  rate, so a single run is noisy: the paper averaged 50 of them).
+
+The measured output is the speed in rpm after filter and ADC; the input the driver applies is
+clipped to [0, 5] V and rounded to 5/255 V.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from methods.errors import ConfigError
+from methods.transfer import DiscreteTF, discretise
+from plants.base import Plant, positive_time
+
+
+class DCMotor(Plant):
+    """Simulated geared DC motor speed loop (parameters in the module doc)."""
+
+    def __init__(self, name: str = "dc_motor", sample_time: float = 0.01, gain_rpm_per_v: float = 25.0,
+                 tau_mech: float = 0.06, tau_elec: float = 0.003, friction_v: float = 0.4, tau_fv: float = 0.02,
+                 input_limits: tuple[float, float] = (0.0, 5.0), input_bits: int = 8, adc_bits: int = 12,
+                 adc_range_rpm: float = 100.0, noise_std_rpm: float = 0.3, seed: int | None = 0):
+        self.name = str(name)
+        self.sample_time = positive_time(sample_time, "sample_time")
+        for key, v in (("gain_rpm_per_v", gain_rpm_per_v), ("tau_mech", tau_mech), ("tau_elec", tau_elec),
+                       ("tau_fv", tau_fv), ("adc_range_rpm", adc_range_rpm)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(key, f"must be positive, got {v!r}")
+        if not friction_v >= 0:
+            raise ConfigError("friction_v", f"must be non-negative, got {friction_v!r}")
+        if not noise_std_rpm >= 0:
+            raise ConfigError("noise_std_rpm", f"must be non-negative, got {noise_std_rpm!r}")
+        lo, hi = (float(v) for v in input_limits)
+        if not lo < hi:
+            raise ConfigError("input_limits", f"lower limit {lo} must be below upper limit {hi}")
+        self.input_limits = (lo, hi)
+        self.input_quantum = (hi - lo) / (2 ** int(input_bits) - 1) if input_bits else None
+        self.adc_quantum = adc_range_rpm / (2 ** int(adc_bits) - 1) if adc_bits else None
+        self.adc_range = float(adc_range_rpm)
+        self.friction_v = float(friction_v)
+        self.noise_std = float(noise_std_rpm)
+        self.seed = None if seed is None else int(seed)
+        self.gain, self.tau_mech, self.tau_elec, self.tau_fv = float(gain_rpm_per_v), tau_mech, tau_elec, tau_fv
+        # motor (electrical and mechanical lags) followed by the F/V ripple filter, sampled exactly
+        den = np.polymul(np.polymul([tau_elec, 1.0], [tau_mech, 1.0]), [tau_fv, 1.0])
+        import control
+
+        sysd = control.sample_system(control.ss(control.tf([self.gain], list(den))), self.sample_time, method="zoh")
+        self._a, self._b, self._c = (np.asarray(m, dtype=float) for m in (sysd.A, sysd.B[:, 0], sysd.C[0]))
+        self._model = discretise(np.array([self.gain]), den, self.sample_time, "zoh")
+        self.reset()
+
+    def linear_model(self) -> DiscreteTF:
+        """Voltage above the friction → measured speed (rpm), without quantisation and noise."""
+        return self._model
+
+    def reset(self, seed: int | None = None) -> None:
+        self._x = np.zeros(self._a.shape[0])
+        self._rng = np.random.default_rng(self.seed if seed is None else seed)
+
+    def output(self) -> float:
+        y = float(self._c @ self._x)
+        if self.noise_std:
+            y += self.noise_std * self._rng.standard_normal()
+        y = min(max(y, 0.0), self.adc_range)
+        if self.adc_quantum:
+            y = self.adc_quantum * round(y / self.adc_quantum)
+        return y
+
+    def apply(self, u: float) -> float:
+        lo, hi = self.input_limits
+        ua = min(max(float(u), lo), hi)
+        if self.input_quantum:
+            ua = lo + self.input_quantum * round((ua - lo) / self.input_quantum)
+        drive = max(ua - self.friction_v, 0.0)
+        self._x = self._a @ self._x + self._b * drive
+        return ua
