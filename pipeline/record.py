@@ -68,6 +68,13 @@ def _figure(rows: int):
     return plt, fig, axes[:, 0]
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def plot_experiment(path: Path, t, r, u, y, title: str) -> Path:
     """Initial experiment: r and y0 above, u0 below."""
     plt, fig, ax = _figure(2)
@@ -79,10 +86,7 @@ def plot_experiment(path: Path, t, r, u, y, title: str) -> Path:
     ax[1].set_ylabel("input")
     ax[1].set_xlabel("time [s]")
     ax[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_validation(path: Path, t, r, y, u, y_model, y0=None, u0=None, title: str = "") -> Path:
@@ -104,10 +108,7 @@ def plot_validation(path: Path, t, r, y, u, y_model, y0=None, u0=None, title: st
     ax[1].set_xlabel("time [s]")
     ax[1].legend(loc="best")
     ax[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_convergence(path: Path, history: np.ndarray, title: str = "") -> Path | None:
@@ -119,7 +120,4 @@ def plot_convergence(path: Path, history: np.ndarray, title: str = "") -> Path |
     ax[0].set_xlabel("iteration")
     ax[0].set_ylabel("best cost")
     ax[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)

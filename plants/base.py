@@ -65,12 +65,28 @@ class Plant(ABC):
         return ua, y
 
 
-def positive_time(value, key: str) -> float:
-    """Validate a sampling time or duration from config."""
+def _number(value, key: str, strict: bool, unit: str) -> float:
+    what = f"a time in {unit}" if unit else "a number"
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(key, f"expected a time in seconds, got {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise ConfigError(key, f"must be a positive number of seconds, got {value!r}")
+        raise ConfigError(key, f"expected {what}, got {value!r}") from None
+    if not np.isfinite(v) or (v <= 0 if strict else v < 0):
+        kind = "positive" if strict else "non-negative"
+        raise ConfigError(key, f"must be a {kind} number{' of ' + unit if unit else ''}, got {value!r}")
     return v
+
+
+def positive(value, key: str) -> float:
+    """Validate a positive config number (one-line error naming ``key``)."""
+    return _number(value, key, True, "")
+
+
+def nonnegative(value, key: str) -> float:
+    """Validate a non-negative config number (one-line error naming ``key``)."""
+    return _number(value, key, False, "")
+
+
+def positive_time(value, key: str) -> float:
+    """Validate a sampling time or duration from config."""
+    return _number(value, key, True, "seconds")

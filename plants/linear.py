@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 from methods.errors import ConfigError
 from methods.transfer import DiscreteTF, tf_from_config
-from plants.base import Plant, positive_time
+from plants.base import Plant, nonnegative as _nonneg, positive_time
 
 
 class LinearPlant(Plant):
@@ -152,16 +152,6 @@ def simulate_ss(ss, u: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
         return np.zeros(0)
     _, y, _ = signal.dlsim((a, b[:, None], c[None, :], np.zeros((1, 1)), 1.0), u[:, None], x0=x0)
     return y[:, 0]
-
-
-def _nonneg(value, key: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(key, f"expected a number, got {value!r}") from None
-    if not np.isfinite(v) or v < 0:
-        raise ConfigError(key, f"must be a non-negative number, got {value!r}")
-    return v
 
 
 def _quantum(value, key: str) -> float | None:

@@ -39,7 +39,7 @@ from typing import Sequence
 import numpy as np
 
 from methods.errors import ConfigError
-from plants.base import Plant, positive_time
+from plants.base import Plant, nonnegative as _nonneg, positive as _positive, positive_time
 
 
 def check_schedule(schedule: Sequence[Sequence[float]] | None, key: str = "load_schedule") -> tuple[tuple[float, float], ...]:
@@ -202,23 +202,3 @@ class UltrasonicMotor(Plant):
             self._coupling.step(self._theta)
         self._k += 1
         return ua
-
-
-def _positive(v, key) -> float:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ConfigError(key, f"expected a number, got {v!r}") from None
-    if not math.isfinite(x) or x <= 0:
-        raise ConfigError(key, f"must be positive, got {v!r}")
-    return x
-
-
-def _nonneg(v, key) -> float:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ConfigError(key, f"expected a number, got {v!r}") from None
-    if not math.isfinite(x) or x < 0:
-        raise ConfigError(key, f"must be non-negative, got {v!r}")
-    return x

@@ -48,8 +48,7 @@ def _artifacts(run, run_id):
 def test_validation_matches_independent_closed_loop(run):
     """J from the pipeline equals Σ(y − M r)² of python-control's state-space closed loop.
 
-    The fast path filters with the closed-loop polynomials, whose clustered poles near z = 1 cost
-    about 1e-7 of accuracy on these plants: the tolerance says so.
+    Both are state-space simulations of the same loop, so they agree to rounding.
     """
     import control
 
@@ -66,9 +65,9 @@ def test_validation_matches_independent_closed_loop(run):
     y = control.forced_response(loop, T=t, U=np.ones_like(t)).outputs
     m = discretise(np.array([1.0]), np.array([1.0, 2.0, 1.0]), 0.01)
     j = float(np.sum((y - m.filter(np.ones_like(t))) ** 2))
-    assert doc["metrics"]["J"] == pytest.approx(j, rel=1e-4)
+    assert doc["metrics"]["J"] == pytest.approx(j, rel=1e-6)
     val = pd.read_csv(out / "validation.csv")
-    np.testing.assert_allclose(val["y"], y, atol=2e-6)
+    np.testing.assert_allclose(val["y"], y, atol=1e-8)
     # margins agree with python-control's on the loop
     gm, pm, *_ = control.stability_margins(g.to_control() * c.to_control())
     assert doc["metrics"]["phase_margin_deg"] == pytest.approx(pm, rel=1e-3)
@@ -122,10 +121,10 @@ def test_tf_plant_discrete_and_recorded_roundtrip(run, tmp_path):
 
 
 def test_all_paper_plants_compose_and_discretise_exactly():
-    """G1–G9 configs: the ZOH model's step response equals the continuous one at the samples.
+    """G1–G9 configs: the simulated step response equals the continuous one at the samples (ZOH).
 
-    G4–G8 have five-fold poles; in transfer-function form their coefficients pin those poles down to
-    about 1e-16^(1/5), which costs a few 1e-6 of relative accuracy: the tolerance is 1e-5.
+    The plants are simulated in state space (sampled by the matrix exponential), so even the
+    five-fold poles of G4–G8 agree to 1e-9; through the discrete polynomials they would not.
     """
     import control
     from hydra.utils import instantiate
@@ -137,7 +136,7 @@ def test_all_paper_plants_compose_and_discretise_exactly():
         t = np.arange(300) * 0.01
         yc = control.step_response(sys_c, T=t).outputs
         _, yd = plant.simulate_open_loop(np.ones(t.size))
-        np.testing.assert_allclose(yd, yc, atol=1e-5 * max(1.0, np.abs(yc).max()), err_msg=f"g{i}")
+        np.testing.assert_allclose(yd, yc, atol=1e-9 * max(1.0, np.abs(yc).max()), err_msg=f"g{i}")
 
 
 def test_report_table_from_mlflow(run):
