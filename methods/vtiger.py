@@ -16,10 +16,10 @@ G(jω) = y₀(jω)/u₀(jω) at the excited bins and K(jω)) and to K⁻¹ being
 
 The periodic extension assumes that one half period holds the whole transient of the *evaluated*
 loop too: a slow mode of a candidate loop (an integrating plant, a small integral gain) wraps
-around into the next half period and biases the virtual response near the 2 % band. ``hold``
-appends the steady final values of the step data ``hold`` times its length before the extension,
-which lengthens the period without new data and removes that wrap-around (the data's ends must be
-steady, A6, which is checked).
+around into the next half period and biases the virtual response near the 2 % band. Such
+candidates are refused (``rest_tolerance``). ``hold`` continues the step data's settling tail
+``hold`` times its length before the extension, which lengthens the period without new data (the
+data's ends must be close to steady, A6, which is checked).
 """
 
 from __future__ import annotations
@@ -87,11 +87,14 @@ def tail_continuation(x: np.ndarray, length: int) -> np.ndarray:
     return xf + (x2 - xf) * rho ** np.arange(1, length + 1)
 
 
-def hold_final(x00: np.ndarray, times: int) -> np.ndarray:
-    """``x₀₀`` followed by ``times`` × len(x₀₀) copies of its final value (steady state, A6)."""
-    if times <= 0:
-        return np.asarray(x00, dtype=float)
-    return np.concatenate([x00, np.full(times * x00.size, x00[-1])])
+def extend(x00: np.ndarray, hold: int) -> np.ndarray:
+    """One period for eqs (2)–(3): ``x₀₀`` continued past its end (its settling tail) for ``hold`` ×
+    its length and up to an FFT-friendly length, then extended periodically."""
+    from scipy.fft import next_fast_len
+
+    x00 = np.asarray(x00, dtype=float)
+    extra = next_fast_len(x00.size * (1 + hold)) - x00.size
+    return periodic_extension(np.concatenate([x00, tail_continuation(x00, extra)]))
 
 
 def steady_state_problems(x: np.ndarray, name: str, fraction: float = 0.05, tol: float = 0.01) -> list[str]:
@@ -159,12 +162,12 @@ def virtual_response(u00: np.ndarray, y00: np.ndarray, r00: np.ndarray, controll
     r00 : ndarray (L,)
         The reference whose closed-loop response is wanted (the step of the experiment).
     hold : int
-        Lengthen the period by holding the final values ``hold`` × L samples (see module doc).
+        Lengthen the period by continuing the data ``hold`` × L samples (see :func:`extend`).
     d00, du00 : ndarray (L,), optional
         Output and input disturbances, the optional terms of eq (8).
     """
     n_seg = u00.size
-    ext = lambda x: periodic_extension(hold_final(np.asarray(x, dtype=float), hold))  # noqa: E731
+    ext = lambda x: extend(x, hold)  # noqa: E731
     u0, y0, r = ext(u00), ext(y00), ext(r00)
     n = u0.size
     U0, Y0, R = _rfft(u0), _rfft(y0), _rfft(r)
@@ -200,13 +203,7 @@ class VirtualLoop:
     def __init__(self, u00: np.ndarray, y00: np.ndarray, r00: np.ndarray, controller: LinearController,
                  ts: float, hold: int = 0, single: bool = True):
         self.controller, self.ts, self.n_seg = controller, ts, u00.size
-        from scipy.fft import next_fast_len
-
-        # continue the data past its end (its settling tail, A6) for hold × L samples, and up to an
-        # FFT-friendly length
-        extra = next_fast_len(u00.size * (1 + hold)) - u00.size
-        ext = lambda x: periodic_extension(np.concatenate([x, tail_continuation(x, extra)]))  # noqa: E731
-        u0, y0, r = ext(np.asarray(u00, float)), ext(np.asarray(y00, float)), ext(np.asarray(r00, float))
+        u0, y0, r = extend(u00, hold), extend(y00, hold), extend(r00, hold)
         self.n = n = u0.size
         self.U0, self.Y0, self.R = _rfft(u0), _rfft(y0), _rfft(r)
         # The extension is anti-periodic about its mean, so only DC and the odd bins carry anything:
