@@ -20,7 +20,7 @@ PAPER_TABLE1 = {
 PAPER_CASE1 = {"VRFT": [57.6561, 0.1452, 0.0], "M-VRFT": [103.9016, 0.1760, 2000.0],
                "M-VRFT-D": [33.5975, 0.0274, 175.7096, 30.9896]}
 LABELS = {"vrft": "VRFT", "mvrft": "M-VRFT", "mvrft_d": "M-VRFT-D", "vrft_d": "VRFT-D", "frit": "FRIT",
-          "frit_d": "FRIT-D"}
+          "frit_d": "FRIT-D", "frit_ls": "FRIT-LS"}
 
 
 def _case_number(v) -> int:
