@@ -122,6 +122,9 @@ def execute(cfg: DictConfig, out_dir: Path, launch_dir: Path, progress=None) -> 
     seed = int(cfg.seed)
     state: dict[str, Any] = {"plant": plant}
 
+    if getattr(comps.method, "online", False):
+        return execute_online(cfg, comps, seed, t_start)
+
     # acquire
     t0 = time.perf_counter()
     loop = str(cfg.acquire.loop)
@@ -170,6 +173,30 @@ def execute(cfg: DictConfig, out_dir: Path, launch_dir: Path, progress=None) -> 
     val.metrics["total_time_s"] = time.perf_counter() - t_start
     state["validation"] = val
     return state
+
+
+def execute_online(cfg: DictConfig, comps: Components, seed: int, t_start: float) -> dict[str, Any]:
+    """Online methods: acquire and tune are one simulation; validate runs the final gains afresh."""
+    from pipeline.online import run_online
+    from pipeline.validate import VALIDATION_SEED_OFFSET, validate
+
+    plant = comps.plant
+    if not plant.simulated:
+        raise ConfigError("plant", f"{comps.method.name} tunes online and needs a simulated plant")
+    controller = make_controller(comps.controller_factory, plant.sample_time)
+    theta0 = _initial_theta(cfg, controller)
+    if theta0 is None:
+        raise ConfigError("acquire.initial_params", "online tuning needs initial gains")
+    exp, result = run_online(plant, comps.source, controller, theta0, comps.method, seed=getattr(plant, "seed", seed))
+    log.info("online: %.0f s simulated in %.3f s (%.0fx real time); final gains %s", exp.n * exp.ts,
+             result.tune_time_s, result.metrics["realtime_factor"], {k: round(v, 4) for k, v in result.params.items()})
+    t0 = time.perf_counter()
+    vseed = (getattr(plant, "seed", seed) or 0) + VALIDATION_SEED_OFFSET
+    val = validate(plant, exp, result, comps.method.reference_tf(exp.ts), seed=vseed)
+    val.metrics["validate_time_s"] = time.perf_counter() - t0
+    val.metrics["total_time_s"] = time.perf_counter() - t_start
+    return {"plant": plant, "raw": exp, "data": exp, "controller": controller, "theta0": theta0,
+            "result": result, "validation": val}
 
 
 def run_job(cfg: DictConfig) -> dict[str, Any]:
@@ -240,6 +267,11 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
             if doc["metrics"]:
                 tracker.log_metrics(doc["metrics"])
             tracker.log_metrics({f"param.{k}": v for k, v in doc["params"].items()})
+            steps = (result.extras.get("step_metrics") if result is not None else None) or {}
+            for key, values in steps.items():  # online methods: SSE per period, gains over time
+                for i, v in enumerate(values):
+                    tracker.step_metric(key, v, i)
+            tracker.flush()
             tracker.set_tags({"status": doc["status"], **({"error": error} if error else {})})
             hydra_dir = out_dir / ".hydra"
             log_file = out_dir / f"{hc.job.name}.log"

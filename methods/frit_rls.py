@@ -1,0 +1,189 @@
+"""Online FRIT with recursive least squares (section III of frit-rls-online-tuning.txt), 1-DOF.
+
+Inside the closed loop, at every sample k:
+
+    ξ(k) = φ(z)(1 − M(z)) y(k)                          (2)
+    d(k) = M(z) u(k)                                     (3)
+    h(k) = P(k−1)ξ(k) / (λ + ξ(k)ᵀP(k−1)ξ(k))            (5)
+    P(k) = (P(k−1) − h(k)ξ(k)ᵀP(k−1)) / λ                (6)
+    θ̂(k) = θ̂(k−1) + h(k)(d(k) − ξ(k)ᵀθ̂(k−1))             (7)
+    θ(k) = (1 − α)θ(k−1) + α θ̂(k−1)                      (8)
+
+with P(0) = γI, θ̂(0) = θ(0) = θ₀, the implemented gains kept non-negative, and the PID
+u = θᵀφ(z) e. The method never simulates the plant: :class:`OnlineTuner` is the controller the
+pipeline's loop steps (measure y(k) → u(k)), and it sees only r(k), y(k) and its own u(k).
+
+Dead zones (the USM): ``compensator_a`` puts a fixed compensator D̂_a after the PID (the loop then
+sees u_c = PID output); ``regressor_a`` uses d(k) = M(z) D_a(u(k)) instead of M u(k), the
+dead-zone-aware regressor for a loop without compensator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from methods.base import Method
+from methods.controllers import LinearController
+from methods.deadzone import DeadZoneCompensator
+from methods.errors import ConfigError
+from methods.reference import ReferenceModel
+from methods.transfer import DiscreteTF, FilterState
+
+
+class RLS:
+    """Recursive least squares with forgetting factor, eqs (5)–(7), on plain floats (fast per sample).
+
+    >>> rls = RLS(np.zeros(1), gamma=100.0, lam=1.0)
+    >>> for _ in range(50):
+    ...     rls.update([1.0], 2.0)
+    >>> round(rls.theta[0], 3)
+    2.0
+    """
+
+    def __init__(self, theta0: np.ndarray, gamma: float, lam: float):
+        if not 0 < lam <= 1:
+            raise ConfigError("lam", f"forgetting factor must lie in (0, 1], got {lam}")
+        if not gamma > 0:
+            raise ConfigError("gamma", f"P(0) = gamma I needs gamma > 0, got {gamma}")
+        n = len(theta0)
+        self.theta = [float(v) for v in theta0]
+        self.p = [[float(gamma) if i == j else 0.0 for j in range(n)] for i in range(n)]
+        self.lam = float(lam)
+
+    def update(self, xi, d: float) -> list[float]:
+        p, th, lam = self.p, self.theta, self.lam
+        n = len(th)
+        pxi = [sum(p[i][j] * xi[j] for j in range(n)) for i in range(n)]
+        denom = lam + sum(xi[i] * pxi[i] for i in range(n))
+        h = [v / denom for v in pxi]  # (5)
+        # P stays symmetric (ξᵀP = (Pξ)ᵀ); updating one triangle and mirroring it keeps it so in
+        # floating point, which the textbook form loses over long runs with λ < 1
+        for i in range(n):
+            hi = h[i]
+            row = p[i]
+            for j in range(i, n):
+                v = (row[j] - hi * pxi[j]) / lam  # (6)
+                row[j] = v
+                p[j][i] = v
+        err = d - sum(xi[i] * th[i] for i in range(n))
+        for i in range(n):
+            th[i] += h[i] * err  # (7)
+        return th
+
+
+def weighted_least_squares(xi: np.ndarray, d: np.ndarray, theta0: np.ndarray, gamma: float, lam: float) -> np.ndarray:
+    """The batch solution RLS recurses to: min Σ λ^{k−i}(d(i) − ξ(i)ᵀθ)² + λ^k (θ − θ₀)ᵀ(γI)⁻¹(θ − θ₀)."""
+    k = d.size
+    w = lam ** np.arange(k - 1, -1, -1)
+    prior = lam ** k / gamma
+    a = (xi * w[:, None]).T @ xi + prior * np.eye(xi.shape[1])
+    b = (xi * w[:, None]).T @ d + prior * np.asarray(theta0, dtype=float)
+    return np.linalg.solve(a, b)
+
+
+@dataclass
+class OnlineTuner:
+    """The online-tuned PID as a per-sample controller (see the module doc for the equations)."""
+
+    basis: tuple[DiscreteTF, ...]
+    m: DiscreteTF
+    theta0: np.ndarray
+    gamma: float
+    lam: float
+    alpha: float
+    nonnegative: bool = True
+    compensator_a: float | None = None
+    regressor_a: float | None = None
+
+    def __post_init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self._one_minus_m = FilterState(self.m.one_minus())
+        self._m_u = FilterState(self.m)
+        self._xi_f = [FilterState(b) for b in self.basis]
+        self._e_f = [FilterState(b) for b in self.basis]
+        self.rls = RLS(self.theta0, self.gamma, self.lam)
+        self.theta = [float(v) for v in self.theta0]
+        self._theta_hat_prev = list(self.theta)
+        self._comp = DeadZoneCompensator(self.compensator_a) if self.compensator_a else None
+        self.history: list[list[float]] = []
+        self._u_prev = 0.0
+
+    def step(self, r: float, y: float) -> float:
+        """One sample: update the gains from y(k) and the past inputs, then return u(k)."""
+        a = self.alpha
+        # (8) uses θ̂(k−1): the estimate before this sample's update
+        self.theta = [(1 - a) * t + a * th for t, th in zip(self.theta, self._theta_hat_prev)]
+        if self.nonnegative:
+            self.theta = [max(t, 0.0) for t in self.theta]
+        w = self._one_minus_m.step(y)
+        xi = [f.step(w) for f in self._xi_f]  # (2)
+        d = self._m_u.output  # (3): M is strictly proper, d(k) needs u up to k−1 only
+        self._theta_hat_prev = list(self.rls.update(xi, d))  # (5)–(7)
+        e = r - y
+        phi_e = [f.step(e) for f in self._e_f]
+        u_c = sum(t * p for t, p in zip(self.theta, phi_e))  # u = θᵀφ(z) e
+        u_reg = u_c
+        if self.regressor_a:
+            u_reg = float(np.sign(u_c) * max(abs(u_c) - self.regressor_a, 0.0))
+        self._m_u.step(u_reg)
+        self.history.append(self.theta)
+        return self._comp(u_c) if self._comp else u_c
+
+
+class FRITRLS(Method):
+    """Online FRIT-RLS for a 1-DOF controller θᵀφ(z) (``method=frit_rls``).
+
+    Parameters
+    ----------
+    reference_model : mapping
+        M (frit-rls section IV: ZOH of 1/(0.05 s + 1)²).
+    gamma, lam, alpha : float
+        P(0) = γI, the forgetting factor λ ∈ (0, 1] and the smoothing α ∈ (0, 1] of eq (8).
+    nonnegative : bool
+        Keep the implemented gains non-negative.
+    compensator_a, regressor_a : float, optional
+        Fixed dead-zone compensator after the PID; dead-zone-aware regressor d = M D_a(u).
+    period_s : float
+        Length of the periods over which the SSE between M r and y is reported.
+    """
+
+    name = "frit_rls"
+    online = True
+
+    def __init__(self, reference_model: Mapping[str, Any], gamma: float = 100.0, lam: float = 1 - 5e-4,
+                 alpha: float = 1e-4, nonnegative: bool = True, compensator_a: float | None = None,
+                 regressor_a: float | None = None, period_s: float = 5.0, prefilter: Any = None):
+        if not 0 < lam <= 1:
+            raise ConfigError("lam", f"forgetting factor must lie in (0, 1], got {lam}")
+        if not 0 < alpha <= 1:
+            raise ConfigError("alpha", f"smoothing factor must lie in (0, 1], got {alpha}")
+        if not gamma > 0:
+            raise ConfigError("gamma", f"P(0) = gamma I needs gamma > 0, got {gamma}")
+        if not period_s > 0:
+            raise ConfigError("period_s", f"must be positive, got {period_s}")
+        self.reference_model = reference_model
+        self.gamma, self.lam, self.alpha = float(gamma), float(lam), float(alpha)
+        self.nonnegative = bool(nonnegative)
+        self.compensator_a = None if not compensator_a else float(compensator_a)
+        self.regressor_a = None if not regressor_a else float(regressor_a)
+        self.period_s = float(period_s)
+        self.prefilter = list(prefilter or [])
+
+    def reference_tf(self, ts: float) -> DiscreteTF:
+        return ReferenceModel.from_config(self.reference_model, ts).tf
+
+    def tuner(self, controller: LinearController, theta0: np.ndarray) -> OnlineTuner:
+        m = self.reference_tf(controller.ts)
+        if m.relative_degree < 1:
+            raise ConfigError("method.reference_model", "online FRIT needs a strictly proper M (d(k) = M u(k) "
+                                                        "may only use past inputs)")
+        return OnlineTuner(controller.basis, m, np.asarray(theta0, dtype=float), self.gamma, self.lam, self.alpha,
+                           self.nonnegative, self.compensator_a, self.regressor_a)
+
+    def tune(self, data, controller, optimiser, theta0, progress=None):  # pragma: no cover - online
+        raise ConfigError("method", "frit_rls tunes inside the loop; the pipeline runs it online")

@@ -1,0 +1,85 @@
+"""Online FRIT-RLS, 1-DOF (section III of frit-rls-online-tuning.txt)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from methods.controllers import pid
+from methods.errors import ConfigError
+from methods.frit import FRITLS
+from methods.frit_rls import FRITRLS, RLS, weighted_least_squares
+from methods.optim.least_squares import LeastSquares
+from methods.transfer import DiscreteTF
+from pipeline.experiment import Experiment
+from pipeline.loop import characteristic_polynomial, closed_loop
+from pipeline.online import run_online
+from pipeline.signals import Square
+from plants.linear import LinearPlant
+
+
+def test_rls_equals_batch_weighted_least_squares():
+    rng = np.random.default_rng(0)
+    xi = rng.normal(size=(500, 3))
+    d = xi @ np.array([1.0, -2.0, 0.5]) + 0.1 * rng.normal(size=500)
+    theta0, gamma, lam = np.array([0.3, 0.1, -0.2]), 10.0, 0.98
+    rls = RLS(theta0, gamma, lam)
+    for k in range(500):
+        rls.update(xi[k], d[k])
+    np.testing.assert_allclose(rls.theta, weighted_least_squares(xi, d, theta0, gamma, lam), atol=1e-8)
+
+
+def test_forgetting_factor_tracks_a_parameter_jump():
+    rng = np.random.default_rng(1)
+    xi = rng.normal(size=(2000, 2))
+    truth = np.where(np.arange(2000)[:, None] < 1000, [1.0, 2.0], [3.0, -1.0])
+    d = np.sum(xi * truth, axis=1)
+    forget, keep = RLS(np.zeros(2), 100.0, 0.98), RLS(np.zeros(2), 100.0, 1.0)
+    for k in range(2000):
+        forget.update(xi[k], d[k])
+        keep.update(xi[k], d[k])
+    np.testing.assert_allclose(forget.theta, [3.0, -1.0], atol=1e-6)
+    assert np.max(np.abs(np.array(keep.theta) - [3.0, -1.0])) > 0.5  # infinite memory averages both
+
+
+def _ideal_linear(theta_star):
+    ts = 1e-3
+    plant = LinearPlant([3.0], [0.004, 1.0, 0.0], sample_time=ts)
+    c = pid(ts, form="filtered", tau=0.1)
+    cs = c.tf(theta_star)
+    m = DiscreteTF(np.convolve(plant.model.b, cs.b), characteristic_polynomial(plant.model, cs), ts)
+    return plant, c, m
+
+
+def test_online_loop_converges_to_the_offline_least_squares_gains():
+    """On a linear plant whose ideal PID lies in the class, online RLS and offline FRIT-LS agree."""
+    theta_star = np.array([8.0, 2.0, 0.3])
+    plant, c, m = _ideal_linear(theta_star)
+    source = Square(amplitude=4.5, period=2.0, duration=12.0)
+    t, r = source.generate(1e-3)
+    d0 = closed_loop(plant, c.tf([1.0, 1.0, 0.1]), r)
+    offline = FRITLS(m).tune(Experiment(ts=1e-3, t=t, r=r, u=d0.u, y=d0.y), c, LeastSquares(), None).theta
+    method = FRITRLS(m, gamma=1e4, lam=1.0, alpha=5e-3)
+    _, res = run_online(plant, source, c, np.array([1.0, 1.0, 0.1]), method)
+    np.testing.assert_allclose(offline, theta_star, rtol=1e-5)
+    np.testing.assert_allclose(res.theta, offline, rtol=2e-3)
+    assert res.extras["sse_periods"][-1] < res.extras["sse_periods"][0] / 100
+
+
+@pytest.mark.parametrize("kwargs,match", [({"lam": 1.5}, "lam: forgetting factor must lie in"),
+                                          ({"lam": 0.0}, "lam: forgetting factor must lie in"),
+                                          ({"alpha": 0.0}, "alpha: smoothing factor must lie in"),
+                                          ({"alpha": 2.0}, "alpha: smoothing factor must lie in"),
+                                          ({"gamma": 0.0}, "gamma: P\\(0\\) = gamma I needs gamma > 0")])
+def test_bad_settings(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, **kwargs)
+
+
+def test_paper_preset_runs_and_learns_before_the_load(run):
+    doc, _ = run("experiment=frit_rls_1dof", "plant=usm", "method=frit_rls", "data.duration=26")
+    assert doc["status"] == "ok", doc["error"]
+    m = doc["metrics"]
+    assert m["sse_last_period"] < m["sse_first_period"] / 5
+    assert min(doc["params"].values()) >= 0.0
+    assert run.mlflow_run(doc["mlflow_run_id"]).data.metrics["sse_last_period"] == pytest.approx(m["sse_last_period"])
