@@ -157,12 +157,33 @@ def vtiger_nine() -> list[tuple[str, str, str]]:
              f"{worst[1]:.2f} s)", "≤ 3 s (naive prototype: 16.6 s per plant)")]
 
 
+def frit_rls_online() -> list[tuple[str, str, str]]:
+    """Wall time of the 80 s, 1 kHz online FRIT-RLS run of the 1-DOF preset (USM, load 28–48 s)."""
+    import numpy as np
+
+    from methods.controllers import pid
+    from methods.frit_rls import FRITRLS
+    from pipeline.online import run_online
+    from pipeline.signals import Square
+    from plants.usm import UltrasonicMotor
+
+    plant = UltrasonicMotor(load_schedule=[[28.0, 48.0]])
+    c = pid(1e-3, form="filtered", tau=0.1)
+    method = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, compensator_a=20.0)
+    t0 = time.perf_counter()
+    run_online(plant, Square(amplitude=4.5, period=5.0, duration=80.0), c, np.array([1.0, 1.0, 0.1]), method)
+    dt = time.perf_counter() - t0
+    return [("FRIT-RLS online, 80 s at 1 kHz (1-DOF, USM)", f"{dt:.2f} s ({80 / dt:.0f}× real time)",
+             "≤ 0.8 s (≥ 100× real time)")]
+
+
 BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("vrft", vrft_scaling, False),
     ("end_to_end", end_to_end, True),
     ("mvrft_d", mvrft_d_case1, False),
     ("table1", table1_sweep, True),
     ("vtiger", vtiger_nine, False),
+    ("frit_rls", frit_rls_online, False),
 ]
 
 

@@ -121,3 +121,20 @@ def plot_convergence(path: Path, history: np.ndarray, title: str = "") -> Path |
     ax[0].set_ylabel("best cost")
     ax[0].set_title(title)
     return _save(plt, fig, path)
+
+
+def plot_online(path: Path, t, gains, names, sse, period_s: float, title: str = "") -> Path:
+    """Online tuning: the implemented gains over time and the SSE per period (frit-rls Figs 6–11)."""
+    plt, fig, ax = _figure(2)
+    gains = np.asarray(gains)
+    for i, name in enumerate(names):
+        ax[0].plot(t[: gains.shape[0]], gains[:, i], lw=1.1, label=name)
+    ax[0].set_ylabel("gains")
+    ax[0].legend(loc="best")
+    ax[0].set_title(title)
+    centers = (np.arange(len(sse)) + 0.5) * period_s
+    ax[1].bar(centers, sse, width=0.8 * period_s, color="tab:purple")
+    ax[1].set_yscale("log")
+    ax[1].set_ylabel(f"SSE per {period_s:g} s")
+    ax[1].set_xlabel("time [s]")
+    return _save(plt, fig, path)

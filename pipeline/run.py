@@ -305,9 +305,17 @@ def write_outputs(out_dir: Path, state: Mapping[str, Any], doc: Mapping[str, Any
         result = state.get("result")
         if result is not None and not error:
             files.append(record.write_json(out_dir / "controller.json", result.to_dict()))
-            conv = record.plot_convergence(out_dir / "convergence.png", result.history, f"{result.method}: best cost")
-            if conv is not None:
-                files.append(conv)
+            if "gains" in result.extras:
+                files.append(record.plot_online(out_dir / "online.png", exp.t, result.extras["gains"],
+                                                result.names, result.extras["sse_periods"],
+                                                float(exp.n * exp.ts) / max(len(result.extras["sse_periods"]), 1),
+                                                f"{result.method}: gains and SSE per period"))
+                files.append(record.write_csv(out_dir / "gains.csv", {"t": exp.t, **{
+                    n: result.extras["gains"][:, i] for i, n in enumerate(result.names)}}))
+            else:
+                conv = record.plot_convergence(out_dir / "convergence.png", result.history, f"{result.method}: best cost")
+                if conv is not None:
+                    files.append(conv)
         val = state.get("validation")
         if val is not None and val.loop is not None and not error:
             cols = {"t": exp.t, "r": val.loop.r, "u": val.loop.u, "y": val.loop.y}
