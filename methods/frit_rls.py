@@ -38,7 +38,7 @@ class RLS:
 
     >>> rls = RLS(np.zeros(1), gamma=100.0, lam=1.0)
     >>> for _ in range(50):
-    ...     rls.update([1.0], 2.0)
+    ...     _ = rls.update([1.0], 2.0)
     >>> round(rls.theta[0], 3)
     2.0
     """
