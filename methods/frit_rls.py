@@ -97,11 +97,19 @@ class OnlineTuner:
     nonnegative: bool = True
     compensator_a: float | None = None
     regressor_a: float | None = None
+    feedback_gain: float | None = None
+    frozen: bool = False
 
     def __post_init__(self) -> None:
         self.reset()
 
+    @property
+    def two_dof(self) -> bool:
+        """2-DOF (section IV): u = C_ff(θ) r + C_fb (M r − y), C_fb = ``feedback_gain``, ξ = ψ(z) y (eq 9)."""
+        return self.feedback_gain is not None
+
     def reset(self) -> None:
+        self._m_r = FilterState(self.m)
         self._one_minus_m = FilterState(self.m.one_minus())
         self._m_u = FilterState(self.m)
         self._xi_f = [FilterState(b) for b in self.basis]
@@ -116,17 +124,28 @@ class OnlineTuner:
     def step(self, r: float, y: float) -> float:
         """One sample: update the gains from y(k) and the past inputs, then return u(k)."""
         a = self.alpha
-        # (8) uses θ̂(k−1): the estimate before this sample's update
-        self.theta = [(1 - a) * t + a * th for t, th in zip(self.theta, self._theta_hat_prev)]
-        if self.nonnegative:
-            self.theta = [max(t, 0.0) for t in self.theta]
-        w = self._one_minus_m.step(y)
-        xi = [f.step(w) for f in self._xi_f]  # (2)
+        if not self.frozen:
+            # (8) uses θ̂(k−1): the estimate before this sample's update
+            self.theta = [(1 - a) * t + a * th for t, th in zip(self.theta, self._theta_hat_prev)]
+            if self.nonnegative:
+                self.theta = [max(t, 0.0) for t in self.theta]
+        if self.two_dof:
+            xi = [f.step(y) for f in self._xi_f]  # (9): ξ = ψ(z) y
+        else:
+            w = self._one_minus_m.step(y)
+            xi = [f.step(w) for f in self._xi_f]  # (2): ξ = φ(z)(1 − M) y
         d = self._m_u.output  # (3): M is strictly proper, d(k) needs u up to k−1 only
-        self._theta_hat_prev = list(self.rls.update(xi, d))  # (5)–(7)
-        e = r - y
-        phi_e = [f.step(e) for f in self._e_f]
-        u_c = sum(t * p for t, p in zip(self.theta, phi_e))  # u = θᵀφ(z) e
+        if not self.frozen:
+            self._theta_hat_prev = list(self.rls.update(xi, d))  # (5)–(7)
+        if self.two_dof:
+            y_d = self._m_r.output  # M r(k), strictly proper
+            self._m_r.step(r)
+            ff = sum(t * f.step(r) for t, f in zip(self.theta, self._e_f))  # C_ff(θ) r = θᵀψ(z) r
+            u_c = ff + self.feedback_gain * (y_d - y)  # + C_fb (M r − y)
+        else:
+            e = r - y
+            phi_e = [f.step(e) for f in self._e_f]
+            u_c = sum(t * p for t, p in zip(self.theta, phi_e))  # u = θᵀφ(z) e
         u_reg = u_c
         if self.regressor_a:
             u_reg = float(np.sign(u_c) * max(abs(u_c) - self.regressor_a, 0.0))
@@ -150,6 +169,11 @@ class FRITRLS(Method):
         Fixed dead-zone compensator after the PID; dead-zone-aware regressor d = M D_a(u).
     period_s : float
         Length of the periods over which the SSE between M r and y is reported.
+    feedback_gain : float, optional
+        2-DOF form (section IV): the fixed feedback C_fb = K_P, the tuned controller being the
+        feedforward C_ff = θᵀψ(z) (``method=frit_rls_2dof``).
+    compare_frozen : bool
+        Also run the same loop with the gains frozen at θ(0) and report its SSE per period.
     """
 
     name = "frit_rls"
@@ -157,7 +181,8 @@ class FRITRLS(Method):
 
     def __init__(self, reference_model: Mapping[str, Any], gamma: float = 100.0, lam: float = 1 - 5e-4,
                  alpha: float = 1e-4, nonnegative: bool = True, compensator_a: float | None = None,
-                 regressor_a: float | None = None, period_s: float = 5.0, prefilter: Any = None):
+                 regressor_a: float | None = None, period_s: float = 5.0, feedback_gain: float | None = None,
+                 compare_frozen: bool = False, prefilter: Any = None):
         if not 0 < lam <= 1:
             raise ConfigError("lam", f"forgetting factor must lie in (0, 1], got {lam}")
         if not 0 < alpha <= 1:
@@ -172,18 +197,21 @@ class FRITRLS(Method):
         self.compensator_a = None if not compensator_a else float(compensator_a)
         self.regressor_a = None if not regressor_a else float(regressor_a)
         self.period_s = float(period_s)
+        self.feedback_gain = None if feedback_gain is None else float(feedback_gain)
+        self.compare_frozen = bool(compare_frozen)
         self.prefilter = list(prefilter or [])
 
     def reference_tf(self, ts: float) -> DiscreteTF:
         return ReferenceModel.from_config(self.reference_model, ts).tf
 
-    def tuner(self, controller: LinearController, theta0: np.ndarray) -> OnlineTuner:
+    def tuner(self, controller: LinearController, theta0: np.ndarray, frozen: bool = False) -> OnlineTuner:
         m = self.reference_tf(controller.ts)
         if m.relative_degree < 1:
             raise ConfigError("method.reference_model", "online FRIT needs a strictly proper M (d(k) = M u(k) "
                                                         "may only use past inputs)")
         return OnlineTuner(controller.basis, m, np.asarray(theta0, dtype=float), self.gamma, self.lam, self.alpha,
-                           self.nonnegative, self.compensator_a, self.regressor_a)
+                           self.nonnegative and self.feedback_gain is None, self.compensator_a, self.regressor_a,
+                           self.feedback_gain, frozen)
 
     def tune(self, data, controller, optimiser, theta0, progress=None):  # pragma: no cover - online
         raise ConfigError("method", "frit_rls tunes inside the loop; the pipeline runs it online")

@@ -192,7 +192,22 @@ def execute_online(cfg: DictConfig, comps: Components, seed: int, t_start: float
              result.tune_time_s, result.metrics["realtime_factor"], {k: round(v, 4) for k, v in result.params.items()})
     t0 = time.perf_counter()
     vseed = (getattr(plant, "seed", seed) or 0) + VALIDATION_SEED_OFFSET
-    val = validate(plant, exp, result, comps.method.reference_tf(exp.ts), seed=vseed)
+    m = comps.method.reference_tf(exp.ts)
+    if getattr(comps.method, "feedback_gain", None) is not None:
+        # 2-DOF: the final feedforward in the same loop, frozen, in a fresh run
+        from pipeline.loop import LoopData
+        from pipeline.online import run_frozen
+        from pipeline.validate import Validation, effort, tracking_cost
+
+        r, u, y = run_frozen(plant, comps.source, controller, result.theta, comps.method, vseed)
+        j, yd = tracking_cost(y, r, m)
+        metrics = {"tune_time_s": result.tune_time_s, **result.metrics, **effort(u)}
+        if j is not None:
+            metrics["J"] = j
+        val = Validation(metrics=metrics, loop=LoopData(r=r, u=u, y=y), y_model=yd,
+                         notes=["validation: the final feedforward gains frozen in the same 2-DOF loop"])
+    else:
+        val = validate(plant, exp, result, m, seed=vseed)
     val.metrics["validate_time_s"] = time.perf_counter() - t0
     val.metrics["total_time_s"] = time.perf_counter() - t_start
     return {"plant": plant, "raw": exp, "data": exp, "controller": controller, "theta0": theta0,

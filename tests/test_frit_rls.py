@@ -83,3 +83,30 @@ def test_paper_preset_runs_and_learns_before_the_load(run):
     assert m["sse_last_period"] < m["sse_first_period"] / 5
     assert min(doc["params"].values()) >= 0.0
     assert run.mlflow_run(doc["mlflow_run_id"]).data.metrics["sse_last_period"] == pytest.approx(m["sse_last_period"])
+
+
+def test_two_dof_feedforward_recovers_an_fir_in_class():
+    """2-DOF on a linear plant: with C_ff* = M/G an FIR in ψ, RLS finds its taps (ξ = ψ y, d = M u)."""
+    ts = 1e-3
+    # G = 0.5 z^-1 / (1 - 0.6 z^-1), M = z^-1 (0.6 + 0.4 z^-1): C_ff* = M/G = (0.6 + 0.4 z^-1)(1 - 0.6 z^-1)/0.5
+    plant = LinearPlant([0.5], [1.0, -0.6], ts=ts, sample_time=ts)
+    m = DiscreteTF([0.0, 0.6, 0.4], [1.0], ts)
+    target = np.array([1.2, 0.08, -0.48])
+    from methods.controllers import fir
+
+    c = fir(ts, order=2)
+    method = FRITRLS(m, gamma=1e4, lam=1.0, alpha=2e-2, feedback_gain=0.3, nonnegative=False,
+                     compare_frozen=True, period_s=0.4)
+    source = Square(amplitude=1.0, period=0.2, duration=4.0)
+    _, res = run_online(plant, source, c, np.zeros(3), method)
+    np.testing.assert_allclose(res.theta, target, atol=1e-3)
+    assert res.metrics["sse_last_period"] < 1e-3 * res.metrics["sse_frozen_last_period"]
+
+
+def test_two_dof_preset_reports_the_frozen_baseline(run):
+    doc, _ = run("experiment=frit_rls_2dof", "plant=usm", "method=frit_rls_2dof", "controller=fir",
+                 "data.duration=15")
+    assert doc["status"] == "ok", doc["error"]
+    m = doc["metrics"]
+    assert "sse_frozen_last_period" in m and "J" in m
+    assert set(doc["params"]) == {"a0", "a1", "a2"}
