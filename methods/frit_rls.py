@@ -54,23 +54,31 @@ class RLS:
         self.lam = float(lam)
 
     def update(self, xi, d: float) -> list[float]:
+        """One step of eqs (5)–(7) with regressor ξ(k) and target d(k); returns θ̂(k)."""
         p, th, lam = self.p, self.theta, self.lam
         n = len(th)
-        pxi = [sum(p[i][j] * xi[j] for j in range(n)) for i in range(n)]
-        denom = lam + sum(xi[i] * pxi[i] for i in range(n))
-        h = [v / denom for v in pxi]  # (5)
+        pxi = [0.0] * n
+        for i in range(n):
+            row = p[i]
+            acc = 0.0
+            for j in range(n):
+                acc += row[j] * xi[j]
+            pxi[i] = acc
+        denom, err = lam, d
+        for i in range(n):
+            denom += xi[i] * pxi[i]
+            err -= xi[i] * th[i]  # d(k) − ξᵀθ̂(k−1)
+        inv, inv_lam = 1.0 / denom, 1.0 / lam
         # P stays symmetric (ξᵀP = (Pξ)ᵀ); updating one triangle and mirroring it keeps it so in
         # floating point, which the textbook form loses over long runs with λ < 1
         for i in range(n):
-            hi = h[i]
+            hi = pxi[i] * inv  # (5)
             row = p[i]
             for j in range(i, n):
-                v = (row[j] - hi * pxi[j]) / lam  # (6)
+                v = (row[j] - hi * pxi[j]) * inv_lam  # (6)
                 row[j] = v
                 p[j][i] = v
-        err = d - sum(xi[i] * th[i] for i in range(n))
-        for i in range(n):
-            th[i] += h[i] * err  # (7)
+            th[i] += hi * err  # (7)
         return th
 
 
@@ -124,11 +132,13 @@ class OnlineTuner:
     def step(self, r: float, y: float) -> float:
         """One sample: update the gains from y(k) and the past inputs, then return u(k)."""
         a = self.alpha
+        theta = self.theta
         if not self.frozen:
             # (8) uses θ̂(k−1): the estimate before this sample's update
-            self.theta = [(1 - a) * t + a * th for t, th in zip(self.theta, self._theta_hat_prev)]
-            if self.nonnegative:
-                self.theta = [max(t, 0.0) for t in self.theta]
+            prev = self._theta_hat_prev
+            for i in range(len(theta)):
+                v = (1 - a) * theta[i] + a * prev[i]
+                theta[i] = v if (v > 0.0 or not self.nonnegative) else 0.0
         if self.two_dof:
             xi = [f.step(y) for f in self._xi_f]  # (9): ξ = ψ(z) y
         else:
@@ -137,20 +147,24 @@ class OnlineTuner:
         d = self._m_u.output  # (3): M is strictly proper, d(k) needs u up to k−1 only
         if not self.frozen:
             self._theta_hat_prev = list(self.rls.update(xi, d))  # (5)–(7)
+        n = len(theta)
         if self.two_dof:
             y_d = self._m_r.output  # M r(k), strictly proper
             self._m_r.step(r)
-            ff = sum(t * f.step(r) for t, f in zip(self.theta, self._e_f))  # C_ff(θ) r = θᵀψ(z) r
+            ff = 0.0
+            for i in range(n):
+                ff += theta[i] * self._e_f[i].step(r)  # C_ff(θ) r = θᵀψ(z) r
             u_c = ff + self.feedback_gain * (y_d - y)  # + C_fb (M r − y)
         else:
             e = r - y
-            phi_e = [f.step(e) for f in self._e_f]
-            u_c = sum(t * p for t, p in zip(self.theta, phi_e))  # u = θᵀφ(z) e
+            u_c = 0.0
+            for i in range(n):
+                u_c += theta[i] * self._e_f[i].step(e)  # u = θᵀφ(z) e
         u_reg = u_c
         if self.regressor_a:
             u_reg = float(np.sign(u_c) * max(abs(u_c) - self.regressor_a, 0.0))
         self._m_u.step(u_reg)
-        self.history.append(self.theta)
+        self.history.append(list(theta))
         return self._comp(u_c) if self._comp else u_c
 
 

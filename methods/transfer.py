@@ -204,6 +204,9 @@ class FilterState:
 
     def reset(self) -> None:
         self.z = [0.0] * (len(self.b) - 1)
+        if not self.z:  # a pure gain: no state to keep
+            b0 = self.b[0]
+            self.step = lambda x: b0 * x  # type: ignore[method-assign]
 
     @property
     def output(self) -> float:
