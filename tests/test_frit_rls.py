@@ -110,3 +110,21 @@ def test_two_dof_preset_reports_the_frozen_baseline(run):
     m = doc["metrics"]
     assert "sse_frozen_last_period" in m and "J" in m
     assert set(doc["params"]) == {"a0", "a1", "a2"}
+
+
+def test_one_dof_paper_claims_with_the_compensator():
+    """The 80 s preset: SSE falls ≥ 5× before the load, recovers within 2× after it is imposed and
+    removed, gains never negative."""
+    from plants.usm import UltrasonicMotor
+
+    plant = UltrasonicMotor(load_schedule=[[28.0, 48.0]])
+    c = pid(1e-3, form="filtered", tau=0.1)
+    method = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, compensator_a=20.0)
+    _, res = run_online(plant, Square(amplitude=4.5, period=5.0, duration=80.0), c, np.array([1.0, 1.0, 0.1]), method)
+    sse = res.extras["sse_periods"]
+    pre_load = sse[4]  # 20–25 s, the last whole period before the load at 28 s
+    assert pre_load < sse[0] / 5
+    assert sse[6] > 10 * pre_load  # the load is felt
+    assert sse[9] <= 2 * pre_load  # 45–50 s: recovered under load (removed at 48 s)
+    assert sse[-1] <= 2 * pre_load  # 75–80 s: recovered after the load is removed
+    assert np.min(res.extras["gains"]) >= 0.0
