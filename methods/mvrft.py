@@ -33,7 +33,7 @@ from methods.base import Method, TuningResult
 from methods.controllers import LinearController
 from methods.deadzone import DeadZoneCompensator, compensate, dead_zone
 from methods.errors import ConfigError, DataError
-from methods.optim.base import PENALTY, Bounds
+from methods.optim.base import PENALTY, Bounds, interval
 from methods.optim.least_squares import LeastSquares
 from methods.reference import ReferenceModel
 from methods.transfer import DiscreteTF, tf_from_config
@@ -122,12 +122,7 @@ class _CriterionMethod(Method):
             return None
         if not self.dead_zone:
             return box
-        try:
-            lo, hi = (float(v) for v in self.a_bounds)
-        except (TypeError, ValueError):
-            raise ConfigError("method.a_bounds", f"expected [lo, hi] in degrees, got {self.a_bounds!r}") from None
-        if lo > hi:
-            raise ConfigError("method.a_bounds", f"lb > ub for a: {lo} > {hi}")
+        lo, hi = interval(self.a_bounds, "method.a_bounds", "[lo, hi] in degrees")
         return Bounds(np.append(box.lb, lo), np.append(box.ub, hi))
 
     def names(self, controller: LinearController) -> tuple[str, ...]:

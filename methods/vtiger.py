@@ -34,7 +34,7 @@ import numpy as np
 from methods.base import Method, TuningResult
 from methods.controllers import LinearController
 from methods.errors import ConfigError, DataError
-from methods.optim.base import PENALTY, Bounds
+from methods.optim.base import PENALTY, Bounds, interval
 from methods.optim.least_squares import LeastSquares
 
 log = logging.getLogger(__name__)
@@ -479,12 +479,7 @@ class VTiger(Method):
             return Bounds.from_config(self.bounds, controller.names, key="method.bounds")
         if controller.bounds is not None:
             return controller.bounds
-        try:
-            lo, hi = (float(v) for v in self.search_range)
-        except (TypeError, ValueError):
-            raise ConfigError("method.search_range", f"expected [lo, hi] multiples of the initial gains, got {self.search_range!r}") from None
-        if lo > hi:
-            raise ConfigError("method.search_range", f"lb > ub: {lo} > {hi}")
+        lo, hi = interval(self.search_range, "method.search_range", "[lo, hi] multiples of the initial gains")
         a, b = lo * np.asarray(theta0, dtype=float), hi * np.asarray(theta0, dtype=float)
         return Bounds(np.minimum(a, b), np.maximum(a, b))
 

@@ -87,6 +87,17 @@ class Bounds:
         return cls(lb, ub)
 
 
+def interval(value, key: str, what: str = "[lo, hi]") -> tuple[float, float]:
+    """A ``[lo, hi]`` pair from config with lo ≤ hi (one-line errors naming ``key``)."""
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"expected {what}, got {value!r}") from None
+    if lo > hi:
+        raise ConfigError(key, f"lb > ub: {lo} > {hi}")
+    return lo, hi
+
+
 def _number(v, key) -> float:
     try:
         x = float(v)
