@@ -28,9 +28,8 @@ import numpy as np
 
 from methods.base import TuningResult
 from methods.controllers import LinearController
-from methods.deadzone import dead_zone
 from methods.errors import ConfigError, DataError
-from methods.mvrft import _CriterionMethod, inverse_responses
+from methods.mvrft import _CriterionMethod
 from methods.optim.base import PENALTY, Bounds
 from methods.optim.least_squares import LeastSquares
 
@@ -54,13 +53,10 @@ class FRIT(_CriterionMethod):
 
     def batch_cost(self, sig, controller):
         m, u, y = sig["m"].tf, sig["u"], sig["y"]
-        n_theta = controller.n_params
-        dz = self.dead_zone
 
         def cost(x: np.ndarray) -> np.ndarray:
             x = np.atleast_2d(x)
-            w = dead_zone(u[None, :], x[:, n_theta:n_theta + 1]) if dz else u
-            c_inv_u, ok = inverse_responses(controller, x[:, :n_theta], w)
+            c_inv_u, ok = self.inverse_of_input(x, u, controller)  # C⁻¹(θ) D_a(u₀)
             with np.errstate(all="ignore"):
                 r_tilde = c_inv_u + y[None, :]  # fictitious reference
                 j = np.sum((y[None, :] - m.filter(r_tilde, axis=-1)) ** 2, axis=1)

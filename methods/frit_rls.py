@@ -127,7 +127,6 @@ class OnlineTuner:
         self._theta_hat_prev = list(self.theta)
         self._comp = DeadZoneCompensator(self.compensator_a) if self.compensator_a else None
         self.history: list[list[float]] = []
-        self._u_prev = 0.0
 
     def step(self, r: float, y: float) -> float:
         """One sample: update the gains from y(k) and the past inputs, then return u(k)."""

@@ -147,6 +147,21 @@ class _CriterionMethod(Method):
     def batch_cost(self, sig: Mapping[str, Any], controller: LinearController):  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def inverse_of_input(self, x: np.ndarray, u: np.ndarray, controller: LinearController,
+                         f: DiscreteTF | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """C⁻¹(θ) F D_a(u) for each candidate row x = [θ, (a)], and which rows have a stable C⁻¹.
+
+        The dead zone is applied only by the dead-zone forms; F (if any) after it.
+        """
+        n_theta = controller.n_params
+        if self.dead_zone:
+            w = dead_zone(u[None, :], x[:, n_theta:n_theta + 1])  # D_a(u₀), one row per candidate (eq 2)
+            if f is not None:
+                w = f.filter(w, axis=-1)
+        else:
+            w = u if f is None else f.filter(u)
+        return inverse_responses(controller, x[:, :n_theta], w)
+
     def tune(self, data, controller, optimiser, theta0, progress=None) -> TuningResult:
         t0 = time.perf_counter()
         if isinstance(optimiser, LeastSquares):
@@ -198,19 +213,12 @@ class ModifiedVRFT(_CriterionMethod):
 
     def batch_cost(self, sig, controller):
         u, e_bar, f = sig["u"], sig["e_bar"], sig["f"]
-        w_fixed = u if f is None else f.filter(u)
-        n_theta = controller.n_params
-        dz = self.dead_zone
+        if f is not None and not self.dead_zone:
+            u, f = f.filter(u), None  # the filtered input is the same for every candidate
 
         def cost(x: np.ndarray) -> np.ndarray:
             x = np.atleast_2d(x)
-            if dz:
-                w = dead_zone(u[None, :], x[:, n_theta:n_theta + 1])  # D_a(u₀), one row per candidate (eq 2)
-                if f is not None:
-                    w = f.filter(w, axis=-1)
-            else:
-                w = w_fixed
-            e_hat, ok = inverse_responses(controller, x[:, :n_theta], w)  # ê = C⁻¹(θ) D_a(u₀)
+            e_hat, ok = self.inverse_of_input(x, u, controller, f)  # ê = C⁻¹(θ) D_a(u₀)
             with np.errstate(all="ignore"):
                 j = np.mean((e_hat - e_bar) ** 2, axis=1)
             return np.where(ok & np.isfinite(j), j, PENALTY)

@@ -13,7 +13,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from pipeline.tracking import PARENT_ENV, URI_ENV, _client, ensure_experiment, experiment_name, resolve_uri
+from pipeline.tracking import PARENT_ENV, URI_ENV, _client, prepare
 
 log = logging.getLogger(__name__)
 
@@ -29,8 +29,7 @@ class PipelineCallback(Callback):
         tracking = OmegaConf.to_container(config.get("tracking") or {}, resolve=True) or {}
         if not tracking.get("enabled", True):
             return "", ""
-        uri, artifacts = resolve_uri(tracking, os.getcwd())
-        exp_id = ensure_experiment(uri, experiment_name({"tracking": tracking}), artifacts)
+        uri, exp_id = prepare(tracking, os.getcwd())
         # Jobs, in this process or in workers started after this point, log to exactly this store.
         os.environ[URI_ENV] = uri
         return uri, exp_id

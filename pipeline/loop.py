@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy import signal
 
 from methods.transfer import DiscreteTF, FilterState
 from plants.base import Plant

@@ -21,7 +21,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from pipeline.tracking import DEFAULT_EXPERIMENT, PARENT_ENV, URI_ENV, resolve_uri  # noqa: F401
+from pipeline.tracking import DEFAULT_EXPERIMENT, resolve_uri
 
 
 def runs_frame(uri: str | None = None, experiment: str = DEFAULT_EXPERIMENT, sweep: str | None = None,

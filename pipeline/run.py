@@ -220,7 +220,7 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
     from hydra.types import RunMode
 
     from pipeline import record
-    from pipeline.tracking import PARENT_ENV, Tracker, ensure_experiment, experiment_name, flatten, resolve_uri
+    from pipeline.tracking import PARENT_ENV, Tracker, flatten, prepare
 
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)
@@ -233,8 +233,7 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
     tracking = OmegaConf.to_container(cfg.get("tracking") or {}, resolve=True)
     if tracking.get("enabled", True):
         try:
-            uri, artifacts = resolve_uri(tracking, launch_dir)
-            exp_id = ensure_experiment(uri, experiment_name({"tracking": tracking}), artifacts)
+            uri, exp_id = prepare(tracking, launch_dir)
             run_name = f"{choices.get('method')}|{choices.get('plant')}|{choices.get('data')}|seed={seed}"
             tags = {f"choice.{k}": v for k, v in choices.items() if v is not None}
             tags["job.output_dir"] = str(out_dir)

@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from omegaconf import DictConfig, OmegaConf
 
 log = logging.getLogger(__name__)
 
@@ -160,5 +159,8 @@ def _retry(fn, attempts: int = 5, wait: float = 0.2):
             time.sleep(wait * (2 ** i))
 
 
-def experiment_name(cfg: Mapping[str, Any]) -> str:
-    return str((cfg.get("tracking") or {}).get("experiment") or DEFAULT_EXPERIMENT)
+def prepare(tracking: Mapping[str, Any] | None, launch_dir: str | Path) -> tuple[str, str]:
+    """Resolve the tracking URI and create the store and experiment if needed: (uri, experiment id)."""
+    tracking = tracking or {}
+    uri, artifacts = resolve_uri(tracking, launch_dir)
+    return uri, ensure_experiment(uri, str(tracking.get("experiment") or DEFAULT_EXPERIMENT), artifacts)

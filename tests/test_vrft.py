@@ -239,7 +239,6 @@ def test_bounded_least_squares_respects_bounds():
 
 def test_population_optimiser_finds_the_bounded_least_squares_solution():
     """VRFT's J_V minimised by CMA-ES within bounds equals the bounded least-squares solution."""
-    from methods.optim.base import Bounds
     from methods.optim.cmaes import CMAES
 
     ts = 0.01

@@ -16,8 +16,7 @@ from methods.controllers import pid
 from methods.errors import ConfigError
 from methods.optim.base import Bounds
 from methods.optim.pso import PSO
-from methods.transfer import discretise
-from methods.vtiger import (VTiger, frequency_margins, periodic_extension, step_figures, tail_continuation,
+from methods.vtiger import (frequency_margins, periodic_extension, step_figures, tail_continuation,
                             virtual_response)
 from pipeline.experiment import Experiment
 from pipeline.loop import closed_loop, closed_loop_poles
@@ -67,6 +66,18 @@ def test_virtual_response_equals_true_closed_loop(kp, ki, kd):
     true = closed_loop(_plant, c, _exp.r)
     np.testing.assert_allclose(vr.y[0, 1:], true.y, atol=1e-5)
     np.testing.assert_allclose(vr.u[0, 1:], true.u, atol=1e-5 * max(1.0, np.abs(true.u).max()))
+
+
+def test_batched_loop_equals_the_reference_implementation():
+    """VirtualLoop (the optimiser's odd-bin path) gives virtual_response's numbers (eqs 7–9)."""
+    from methods.vtiger import VirtualLoop
+
+    u00, y00, r00 = (np.concatenate([[0.0], x[:3000]]) for x in (_exp.u, _exp.y, _exp.r))
+    pop = ZN * np.random.default_rng(0).uniform(0.3, 1.7, (8, 3))
+    ref = virtual_response(u00, y00, r00, pid(TS), pop, TS, hold=1)
+    y, u, _ = VirtualLoop(u00, y00, r00, pid(TS), TS, hold=1, single=False).response(pop)
+    np.testing.assert_allclose(y, ref.y, atol=1e-10)
+    np.testing.assert_allclose(u, ref.u, atol=1e-10 * np.abs(ref.u).max())
 
 
 def test_step_figures_equal_python_control():
