@@ -53,10 +53,25 @@ def _irfft(x, n, axis=-1):
 
 
 # -- data ---------------------------------------------------------------------------------------
-def periodic_extension(x00: np.ndarray) -> np.ndarray:
-    """Eqs (2)–(3): [x₀₀(k); −x₀₀(k) + x₀₀(1) + x₀₀(N/2)], one period of length 2·len(x₀₀)."""
+def periodic_extension(x00: np.ndarray, start: float | None = None, end: float | None = None) -> np.ndarray:
+    """Eqs (2)–(3): [x₀₀(k); −x₀₀(k) + x₀₀(1) + x₀₀(N/2)], one period of length 2·len(x₀₀).
+
+    ``start`` and ``end`` replace x₀₀(1) and x₀₀(N/2), the levels the mirror is anchored on, by
+    estimates from many samples (see :func:`steady_levels`). On noisy data the single samples
+    carry their noise into the mirrored half as a constant offset, that is a square wave over the
+    period with a 1/ω spectrum that biases every bin of the data's DFT.
+    """
     x00 = np.asarray(x00, dtype=float)
-    return np.concatenate([x00, -x00 + x00[..., :1] + x00[..., -1:]], axis=-1)
+    a = x00[..., :1] if start is None else start
+    b = x00[..., -1:] if end is None else end
+    return np.concatenate([x00, -x00 + a + b], axis=-1)
+
+
+def steady_levels(x00: np.ndarray, rest: int, window: int) -> tuple[float, float]:
+    """The levels of x₀₀ at rest before the step (the mean of its first ``rest`` samples) and at the
+    end (the mean of its last ``window`` samples); with one sample each they are eq (3)'s."""
+    x00 = np.asarray(x00, dtype=float)
+    return float(np.mean(x00[: max(1, rest)])), float(np.mean(x00[-max(1, window):]))
 
 
 def tail_continuation(x: np.ndarray, length: int) -> np.ndarray:
@@ -87,14 +102,21 @@ def tail_continuation(x: np.ndarray, length: int) -> np.ndarray:
     return xf + (x2 - xf) * rho ** np.arange(1, length + 1)
 
 
-def extend(x00: np.ndarray, hold: int) -> np.ndarray:
+def extend(x00: np.ndarray, hold: int, levels: tuple[float, float] | None = None) -> np.ndarray:
     """One period for eqs (2)–(3): ``x₀₀`` continued past its end (its settling tail) for ``hold`` ×
-    its length and up to an FFT-friendly length, then extended periodically."""
+    its length and up to an FFT-friendly length, then extended periodically.
+
+    With ``levels`` (start, end) the mirror is anchored on them and the continuation holds the end
+    level (a noisy tail has no exponential to continue).
+    """
     from scipy.fft import next_fast_len
 
     x00 = np.asarray(x00, dtype=float)
     extra = next_fast_len(x00.size * (1 + hold)) - x00.size
-    return periodic_extension(np.concatenate([x00, tail_continuation(x00, extra)]))
+    if levels is None:
+        return periodic_extension(np.concatenate([x00, tail_continuation(x00, extra)]))
+    start, end = levels
+    return periodic_extension(np.concatenate([x00, np.full(extra, end)]), start=start, end=end)
 
 
 def steady_state_problems(x: np.ndarray, name: str, fraction: float = 0.05, tol: float = 0.01) -> list[str]:
@@ -114,6 +136,39 @@ def steady_state_problems(x: np.ndarray, name: str, fraction: float = 0.05, tol:
             out.append(f"{name} is not in steady state at its {where} (varies by {100 * drift / span:.1f} % of its "
                        f"range over the {where}ing {100 * fraction:.0f} %; assumption A6)")
     return out
+
+
+def frf_relative_error(u_runs: np.ndarray, y_runs: np.ndarray, rest: int, window: int | None, pad: int,
+                       hold: int = 0) -> np.ndarray:
+    """Relative standard error of G(jω) = ȳ₀(jω)/ū₀(jω) from R repeated runs, at every rfft bin.
+
+    Each run is put through the same extension as the average (its own rest and steady levels);
+    ε(ω) = √((σ_ȳ/|ȳ|)² + (σ_ū/|ū|)²) with σ the standard error of the run average at the bin.
+    The signal-to-noise ratios of the input *and* the output are used, not the scatter of the
+    ratio: in closed loop, at bins where the noise dominates both, every run's ratio tends to
+    −1/K₀ (the inverse of the controller that ran the experiment), so the ratios agree with each
+    other while all being wrong.
+    """
+    def spectra(x_runs: np.ndarray) -> np.ndarray:
+        x = np.asarray(x_runs, dtype=float)
+        x = x - (x[:, :rest].mean(axis=1, keepdims=True) if rest > 0 else 0.0)
+        x = np.concatenate([np.zeros((x.shape[0], pad)), x], axis=1)
+        out = []
+        for row in x:
+            levels = steady_levels(row, max(rest, pad), window) if window else None
+            out.append(_rfft(extend(row, hold, levels)))
+        return np.array(out)
+
+    runs = u_runs.shape[0]
+    if runs < 2:
+        raise ValueError("the relative error of G needs at least two runs")
+    su, sy = spectra(u_runs), spectra(y_runs)
+    mu, my = su.mean(axis=0), sy.mean(axis=0)
+    eu = su.std(axis=0, ddof=1) / np.sqrt(runs)
+    ey = sy.std(axis=0, ddof=1) / np.sqrt(runs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        eps = np.sqrt((ey / np.abs(my)) ** 2 + (eu / np.abs(mu)) ** 2)
+    return np.where(np.isfinite(eps), eps, np.inf)
 
 
 # -- frequency responses -----------------------------------------------------------------------
@@ -152,7 +207,8 @@ class VirtualResponse:
 
 def virtual_response(u00: np.ndarray, y00: np.ndarray, r00: np.ndarray, controller: LinearController,
                      theta: np.ndarray, ts: float, hold: int = 0, d00: np.ndarray | None = None,
-                     du00: np.ndarray | None = None) -> VirtualResponse:
+                     du00: np.ndarray | None = None, levels: Mapping[str, tuple[float, float]] | None = None
+                     ) -> VirtualResponse:
     """Eqs (7)–(9) for every row of ``theta``; returns the responses over the first len(u₀₀) samples.
 
     Parameters
@@ -165,10 +221,13 @@ def virtual_response(u00: np.ndarray, y00: np.ndarray, r00: np.ndarray, controll
         Lengthen the period by continuing the data ``hold`` × L samples (see :func:`extend`).
     d00, du00 : ndarray (L,), optional
         Output and input disturbances, the optional terms of eq (8).
+    levels : {"u": (start, end), "y": (start, end)}, optional
+        Steady levels of noisy data to anchor the extension on (:func:`steady_levels`).
     """
     n_seg = u00.size
-    ext = lambda x: extend(x, hold)  # noqa: E731
-    u0, y0, r = ext(u00), ext(y00), ext(r00)
+    levels = levels or {}
+    ext = lambda x, key=None: extend(x, hold, levels.get(key))  # noqa: E731
+    u0, y0, r = ext(u00, "u"), ext(y00, "y"), ext(r00)
     n = u0.size
     U0, Y0, R = _rfft(u0), _rfft(y0), _rfft(r)
     num, den = controller_response(controller, theta, n)
@@ -201,9 +260,11 @@ class VirtualLoop:
     """
 
     def __init__(self, u00: np.ndarray, y00: np.ndarray, r00: np.ndarray, controller: LinearController,
-                 ts: float, hold: int = 0, single: bool = True):
+                 ts: float, hold: int = 0, single: bool = True, levels: Mapping[str, tuple[float, float]] | None = None,
+                 frf_error: np.ndarray | None = None, max_frf_error: float | None = None):
         self.controller, self.ts, self.n_seg = controller, ts, u00.size
-        u0, y0, r = extend(u00, hold), extend(y00, hold), extend(r00, hold)
+        levels = levels or {}
+        u0, y0, r = extend(u00, hold, levels.get("u")), extend(y00, hold, levels.get("y")), extend(r00, hold)
         self.n = n = u0.size
         self.U0, self.Y0, self.R = _rfft(u0), _rfft(y0), _rfft(r)
         # The extension is anti-periodic about its mean, so only DC and the odd bins carry anything:
@@ -221,6 +282,17 @@ class VirtualLoop:
         mag = np.abs(self.U0s)
         excited = mag > 1e-9 * mag.max()
         excited[0] = False  # DC: the controller's integrator makes K infinite there
+        self.band_hz = None
+        if frf_error is not None and max_frf_error is not None:
+            # the band where the data determines G: from the lowest frequency up to where the
+            # relative error (a running median over 5 bins, robust to single dips) passes the limit
+            from scipy.ndimage import median_filter
+
+            err = median_filter(np.asarray(frf_error)[self.sel], size=5, mode="nearest")
+            over = np.flatnonzero((err > max_frf_error) & (np.arange(self.sel.size) > 0))
+            if over.size:
+                excited[over[0]:] = False
+                self.band_hz = float(self.sel[max(over[0] - 1, 0)] / (n * ts))
         self.exc = np.flatnonzero(excited)  # positions in sel
         self.bins = self.sel[self.exc]
         self.omega = self.bins * 2 * np.pi / (n * ts)
@@ -356,6 +428,15 @@ class VTiger(Method):
         A candidate's virtual response must be back within this fraction of the step of rest at
         the end of the period; otherwise its loop has not settled within the half period, its tail
         wraps around, and its virtual response is not its step response (it is refused).
+    steady_window_s : float, optional
+        Noisy data: anchor the periodic extension on the mean of the last ``steady_window_s``
+        seconds (which must be steady, A6) and on the mean of the rest before the step, instead
+        of eq (3)'s single samples x₀₀(N/2) and x₀₀(1). None: eq (3) as printed.
+    max_frf_error : float, optional
+        Repeated experiments: judge the margins only on the band where the relative standard error
+        of G(jω) = y₀/u₀, estimated from the runs (:func:`frf_relative_error`), stays below this.
+        Above it the noise decides the estimate, and its random phase crossings would set the gain
+        margin. None: every excited bin (the paper).
     """
 
     name = "vtiger"
@@ -364,7 +445,8 @@ class VTiger(Method):
                  min_phase_margin_deg: float = 20.0, min_zero_decay: float = 0.001, hold: int = 0,
                  open_loop_unstable_poles: int = 0, bounds: Mapping[str, Any] | None = None,
                  search_range: Any = (0.0, 2.0), require_steady_state: bool = False, length_s: float | None = None,
-                 rest_tolerance: float = 1e-3, prefilter: Any = None):
+                 rest_tolerance: float = 1e-3, steady_window_s: float | None = None,
+                 max_frf_error: float | None = None, prefilter: Any = None):
         self.max_overshoot_pct = float(max_overshoot_pct)
         self.min_gain_margin_db = float(min_gain_margin_db)
         self.min_phase_margin_deg = float(min_phase_margin_deg)
@@ -384,6 +466,12 @@ class VTiger(Method):
         if not rest_tolerance > 0:
             raise ConfigError("rest_tolerance", f"must be positive, got {rest_tolerance}")
         self.rest_tolerance = float(rest_tolerance)
+        if steady_window_s is not None and not float(steady_window_s) > 0:
+            raise ConfigError("steady_window_s", f"must be a positive number of seconds, got {steady_window_s!r}")
+        self.steady_window_s = None if steady_window_s is None else float(steady_window_s)
+        if max_frf_error is not None and not float(max_frf_error) > 0:
+            raise ConfigError("max_frf_error", f"must be positive, got {max_frf_error!r}")
+        self.max_frf_error = None if max_frf_error is None else float(max_frf_error)
         self.prefilter = list(prefilter or [])
 
     # data ----------------------------------------------------------------------------------
@@ -407,8 +495,24 @@ class VTiger(Method):
         if k_step == 0:
             pad, rest = 1, (0.0, 0.0, 0.0)
         else:
-            pad, rest = 0, (float(u_data[0]), float(y_data[0]), float(r[0]))
+            # the rest before the step: its mean (its first sample on noise-free data)
+            pad, rest = 0, (float(np.mean(u_data[:k_step])), float(np.mean(y_data[:k_step])), float(r[0]))
         u00, y00, r00 = (np.concatenate([np.zeros(pad), x - x0]) for x, x0 in zip((u_data, y_data, r), rest))
+        levels = None
+        if self.steady_window_s is not None:
+            window = max(1, int(round(self.steady_window_s / data.ts)))
+            if window > u00.size - max(k_step, pad):
+                raise ConfigError("method.steady_window_s", f"{self.steady_window_s} s is longer than the data "
+                                                            "after the step")
+            levels = {key: steady_levels(x, max(k_step, pad), window) for key, x in (("u", u00), ("y", y00))}
+        frf_error = None
+        runs = (getattr(data, "u_runs", None), getattr(data, "y_runs", None))
+        if self.max_frf_error is not None and runs[0] is not None and runs[1] is not None and runs[0].shape[0] > 1:
+            frf_error = frf_relative_error(runs[0][:, :n], runs[1][:, :n], k_step, window if levels else None, pad,
+                                           self.hold)
+        elif self.max_frf_error is not None:
+            log.warning("method.max_frf_error needs repeated runs (acquire.repeats > 1) to estimate the error of G: "
+                        "margins are judged on every excited bin")
         problems = []
         for name, x in (("u00", u00), ("y00", y00)):
             span = float(np.ptp(x)) or 1.0
@@ -422,7 +526,7 @@ class VTiger(Method):
             log.warning("%s", p)
         t = (np.arange(u00.size) - (pad if k_step == 0 else k_step)) * data.ts
         return {"u00": u00, "y00": y00, "r00": r00, "t": t, "pad": pad, "k_step": k_step,
-                "rest": rest, "warnings": problems}
+                "rest": rest, "levels": levels, "frf_error": frf_error, "warnings": problems}
 
     # criterion ------------------------------------------------------------------------------
     def evaluate(self, data, controller: LinearController, theta: np.ndarray, step: dict | None = None,
@@ -437,13 +541,23 @@ class VTiger(Method):
         model = step.get(key)
         if model is None or model.controller is not controller:
             model = step[key] = VirtualLoop(step["u00"], step["y00"], step["r00"], controller, data.ts, self.hold,
-                                            single=not precise)
+                                            single=not precise, levels=step["levels"], frf_error=step.get("frf_error"),
+                                            max_frf_error=self.max_frf_error)
         theta = np.atleast_2d(theta)
         y, u, k = model.response(theta, want_u=want_u)
         start = max(step["k_step"], step["pad"])
         figs = step_figures(step["t"][start:], y[:, start:])
         loop = model.g[None, :] * k
         gm, pm = frequency_margins(loop, model.omega)
+        if model.band_hz is not None and loop.shape[1]:
+            # Beyond the band the data cannot tell G: a loop still above unit gain at the band's edge
+            # has its gain crossover out of sight (its phase margin is unknown: counted as -180 deg), and a loop
+            # whose phase has not crossed -180 deg within the band is credited with the gain margin
+            # it has at the edge, -20 log10 |L|, not with an infinite one.
+            edge = np.abs(loop[:, -1])
+            with np.errstate(divide="ignore"):
+                pm = np.where(np.isinf(pm) & (edge >= 1.0), -180.0, pm)
+                gm = np.where(np.isinf(gm), -20 * np.log10(edge), gm)
         stable_inv = _zeros_inside(controller.numerators(theta), np.exp(-self.min_zero_decay * data.ts))
         ok = stable_inv & np.all(np.isfinite(y), axis=1)
         # A candidate whose loop has not settled within the half period wraps its tail around the
@@ -510,6 +624,7 @@ class VTiger(Method):
                    "virtual_phase_margin_deg": float(best["phase_margin_deg"][0]),
                    "initial_virtual_overshoot_pct": float(init["overshoot_pct"][0]),
                    "initial_virtual_settling_time_s": float(init["settling_time_s"][0]),
+                   **({"virtual_band_hz": step["model64"].band_hz} if step["model64"].band_hz else {}),
                    "feasible": float(res.cost < step["u00"].size * data.ts),
                    "n_evals": float(res.n_evals)}
         pad = step["pad"]

@@ -89,11 +89,14 @@ def acquire(plant: Plant, source: Signal | None, controller: LinearController | 
             raise ConfigError(theta0_key, "the initial controller does not stabilise the plant "
                                           "(the initial experiment diverged)")
     u_runs = y_runs = None
+    y_true = data.y_true if loop == "closed" else None
     if repeats > 1:
         base = seed if seed is not None else getattr(plant, "seed", 0) or 0
         runs = [data] + [run_loop(plant, c0, sig, base + i, n_warm) if c0 is not None else open_loop(plant, sig, base + i)
                          for i in range(1, repeats)]
         u_runs, y_runs = np.array([d.u for d in runs]), np.array([d.y for d in runs])
+        if y_true is not None:
+            y_true = np.mean([d.y_true for d in runs], axis=0)
     y_iv = None
     if instrument:
         if not plant.is_open_loop_stable():
@@ -106,7 +109,8 @@ def acquire(plant: Plant, source: Signal | None, controller: LinearController | 
             "is_step": bool(source.is_step), "step_start": float(source.start), "step_amplitude": float(source.amplitude),
             "offset": float(source.offset)}
     log.info("acquired %d samples (%s loop, %s) from plant %s", t.size, loop, source.name, plant.name)
-    return Experiment(ts=ts, t=t, r=data.r, u=data.u, y=data.y, y_iv=y_iv, meta=meta, u_runs=u_runs, y_runs=y_runs)
+    return Experiment(ts=ts, t=t, r=data.r, u=data.u, y=data.y, y_iv=y_iv, meta=meta, u_runs=u_runs, y_runs=y_runs,
+                      y_true=y_true)
 
 
 def run_loop(plant: Plant, controller, r: np.ndarray, seed, n_warm: int = 0, compensator=None):
@@ -117,4 +121,5 @@ def run_loop(plant: Plant, controller, r: np.ndarray, seed, n_warm: int = 0, com
         return closed_loop(plant, controller, r, seed, compensator=compensator)
     full = np.concatenate([np.full(n_warm, r[0]), r])
     d = closed_loop(plant, controller, full, seed, compensator=compensator)
-    return LoopData(r=d.r[n_warm:], u=d.u[n_warm:], y=d.y[n_warm:])
+    return LoopData(r=d.r[n_warm:], u=d.u[n_warm:], y=d.y[n_warm:],
+                    y_true=None if d.y_true is None else d.y_true[n_warm:])

@@ -27,6 +27,10 @@ class Experiment:
     u_runs, y_runs : ndarray (R, N), optional
         Every run of a repeated experiment (u, y hold the first); the ``average_repeats`` prefilter
         step replaces u, y by their time-synchronous average.
+    y_true : ndarray (N,), optional
+        A simulated experiment's output without measurement noise and sensor quantisation (the
+        average over the runs when repeated). Only the validate stage reads it, to judge the initial
+        loop as it judges the tuned one; methods see the measured data alone.
     """
 
     ts: float
@@ -38,10 +42,11 @@ class Experiment:
     meta: dict[str, Any] = field(default_factory=dict)
     u_runs: np.ndarray | None = None
     y_runs: np.ndarray | None = None
+    y_true: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = self.t.size
-        for name in ("r", "u", "y", "y_iv"):
+        for name in ("r", "u", "y", "y_iv", "y_true"):
             v = getattr(self, name)
             if v is None:
                 continue

@@ -18,11 +18,16 @@ from plants.base import Plant
 
 @dataclass(frozen=True, eq=False)
 class LoopData:
-    """Signals of one simulated experiment: reference, applied input, measured output."""
+    """Signals of one simulated experiment: reference, applied input, measured output.
+
+    ``y_true`` is the output without measurement noise and sensor quantisation, where the plant
+    knows it (:meth:`plants.base.Plant.true_output`); validation judges the loop on it.
+    """
 
     r: np.ndarray
     u: np.ndarray
     y: np.ndarray
+    y_true: np.ndarray | None = None
 
 
 def _pad_add(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -46,16 +51,21 @@ def closed_loop(plant: Plant, controller: DiscreteTF, r: np.ndarray, seed: int |
     r = np.asarray(r, dtype=float)
     fast = compensator is None and getattr(plant, "is_linear", False)
     if fast:
-        y, u = _linear_loop(plant, controller, r, plant.noise(r.size, seed))
+        noise = plant.noise(r.size, seed)
+        y, u = _linear_loop(plant, controller, r, noise)
         plant.reset(seed)
-        return LoopData(r=r, u=u, y=y)
+        return LoopData(r=r, u=u, y=y, y_true=y - noise)
     plant.reset(seed)
     ctrl = FilterState(controller)
     n = r.size
     u = np.empty(n)
     y = np.empty(n)
+    known = plant.true_output() is not None
+    y_true = np.empty(n) if known else None
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(n):
+            if known:
+                y_true[k] = plant.true_output()
             y[k] = plant.output()
             v = ctrl.step(float(r[k]) - y[k])
             if compensator is not None:
@@ -64,8 +74,10 @@ def closed_loop(plant: Plant, controller: DiscreteTF, r: np.ndarray, seed: int |
             if not np.isfinite(y[k]) or abs(y[k]) > 1e150:
                 u[k + 1:] = np.nan
                 y[k + 1:] = np.nan
+                if known:
+                    y_true[k + 1:] = np.nan
                 break
-    return LoopData(r=r, u=u, y=y)
+    return LoopData(r=r, u=u, y=y, y_true=y_true)
 
 
 def _linear_loop(plant, controller: DiscreteTF, r: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -32,7 +32,8 @@ def remove_offset(exp: Experiment, samples: int = 1) -> Experiment:
     ops = {k: float(np.mean(getattr(exp, k)[:samples])) for k in ("r", "u", "y")}
     meta = dict(exp.meta, operating_point=ops)
     y_iv = None if exp.y_iv is None else exp.y_iv - float(np.mean(exp.y_iv[:samples]))
-    return exp.with_(r=exp.r - ops["r"], u=exp.u - ops["u"], y=exp.y - ops["y"], y_iv=y_iv, meta=meta)
+    y_true = None if exp.y_true is None else exp.y_true - ops["y"]
+    return exp.with_(r=exp.r - ops["r"], u=exp.u - ops["u"], y=exp.y - ops["y"], y_iv=y_iv, y_true=y_true, meta=meta)
 
 
 def lowpass(exp: Experiment, cutoff_hz: float, order: int = 2) -> Experiment:
@@ -42,7 +43,7 @@ def lowpass(exp: Experiment, cutoff_hz: float, order: int = 2) -> Experiment:
         raise ConfigError("cutoff_hz", f"must lie in (0, {nyq:g}) Hz, got {cutoff_hz}")
     b, a = signal.butter(int(order), cutoff_hz / nyq)
     f = lambda x: None if x is None else signal.lfilter(b, a, x)  # noqa: E731
-    return exp.with_(r=f(exp.r), u=f(exp.u), y=f(exp.y), y_iv=f(exp.y_iv))
+    return exp.with_(r=f(exp.r), u=f(exp.u), y=f(exp.y), y_iv=f(exp.y_iv), y_true=f(exp.y_true))
 
 
 def average_repeats(exp: Experiment) -> Experiment:

@@ -68,6 +68,28 @@ def step_metrics(t: np.ndarray, y: np.ndarray, start: float, baseline: float = 0
     return {k: v for k, v in out.items() if np.isfinite(v)}
 
 
+def judged_step_metrics(t: np.ndarray, y: np.ndarray, y_true: np.ndarray | None, start: float,
+                        prefix: str = "") -> dict[str, float]:
+    """Step figures of a loop, each relative to the operating point before the step.
+
+    They are taken from the output without measurement noise (``y_true``) when the simulation
+    knows it: the overshoot is a peak and the settling time the last exit from a 2 % band, so on a
+    noisy measurement they grade the noise, not the loop. The figures of the measured ``y`` are
+    then added as ``measured_*``.
+    """
+    def figures(x: np.ndarray) -> dict[str, float]:
+        k0 = int(np.searchsorted(t, start - 1e-12))
+        base = float(np.mean(x[:k0])) if k0 > 0 else 0.0
+        return step_metrics(t, x, start, base)
+
+    if y_true is None:
+        return {f"{prefix}{k}": v for k, v in figures(y).items()}
+    out = {f"{prefix}{k}": v for k, v in figures(y_true).items()}
+    if np.any(y != y_true):
+        out.update({f"{prefix}measured_{k}": v for k, v in figures(y).items()})
+    return out
+
+
 def loop_metrics(g: DiscreteTF, c: DiscreteTF, points: int = 4000) -> dict[str, float]:
     """Closed-loop stability and the gain/phase margins of the loop L = G C.
 
@@ -171,9 +193,7 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         # the initial controller's own step figures (from the averaged data when the runs were repeated)
         src = data if data is not None and data.meta.get("averaged_runs") else exp
         start = exp.meta.get("step_start", 0.0)
-        k0 = int(np.searchsorted(exp.t, start - 1e-12))
-        base = float(np.mean(src.y[:k0])) if k0 > 0 else 0.0
-        metrics.update({f"initial_{k}": v for k, v in step_metrics(exp.t, src.y, start, base).items()})
+        metrics.update(judged_step_metrics(exp.t, src.y, exp.y_true, start, prefix="initial_"))
     metrics["tune_time_s"] = float(result.tune_time_s)
     metrics.update(result.metrics)
     notes: list[str] = []
@@ -196,7 +216,8 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
     data = run_loop(plant, c, r, seed, n_warm, compensator=comp)
     if repeats > 1:
         runs = [data] + [run_loop(plant, c, r, (seed or 0) + 1000 * i, n_warm, compensator=comp) for i in range(1, repeats)]
-        data = LoopData(r=data.r, u=np.mean([d.u for d in runs], axis=0), y=np.mean([d.y for d in runs], axis=0))
+        mean = lambda key: np.mean([getattr(d, key) for d in runs], axis=0)  # noqa: E731
+        data = LoopData(r=data.r, u=mean("u"), y=mean("y"), y_true=None if data.y_true is None else mean("y_true"))
         notes.append(f"validation figures are from the time-synchronous average of {repeats} runs")
     j, yd = tracking_cost(data.y, data.r, m)
     if j is not None:
@@ -205,16 +226,15 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         notes.append("the tuned closed loop diverged in simulation: J is not defined")
     if (exp.meta.get("is_step") if is_step is None else is_step):
         start = exp.meta.get("step_start", 0.0) if step_start is None else step_start
-        k0 = int(np.searchsorted(exp.t, start - 1e-12))
-        baseline = float(np.mean(data.y[:k0])) if k0 > 0 else 0.0  # the operating point before the step
-        metrics.update(step_metrics(exp.t, data.y, start, baseline))
+        metrics.update(judged_step_metrics(exp.t, data.y, data.y_true, start))
     metrics.update(effort(data.u))
     virtual = result.extras.get("virtual_y")
     if virtual is not None and reference is None:
         # the method's prediction of this very loop from the one-shot data (V-Tiger)
         offset = float(((pref.meta if pref is not None else {}).get("operating_point") or {}).get("y", 0.0))
-        n = min(virtual.size, data.y.size)
-        metrics["virtual_error_max"] = float(np.max(np.abs(data.y[:n] - (virtual[:n] + offset))))
+        y = data.y if data.y_true is None else data.y_true
+        n = min(virtual.size, y.size)
+        metrics["virtual_error_max"] = float(np.max(np.abs(y[:n] - (virtual[:n] + offset))))
     g = plant.linear_model()
     if g is not None:
         metrics.update(loop_metrics(g, c))

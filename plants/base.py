@@ -38,6 +38,15 @@ class Plant(ABC):
     def output(self) -> float:
         """Measured output y(k) (with noise and sensor quantisation)."""
 
+    def true_output(self) -> float | None:
+        """The output y(k) without measurement noise and sensor quantisation (``None``: not known).
+
+        Validation judges a loop on it: the step figures of a noisy measurement (a peak, the last
+        exit from a 2 % band) are extreme-value statistics of the noise, not of the loop. It must
+        not draw from the noise generator, so calling it leaves :meth:`output` unchanged.
+        """
+        return None
+
     @abstractmethod
     def apply(self, u: float) -> float:
         """Apply u(k), advance to sample k+1, and return the input the actuator really applied."""

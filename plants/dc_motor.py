@@ -4,20 +4,30 @@ The paper's set-up: a geared DC motor (Bringsmart JGA25-371, 1:21.3), an encoder
 motor revolution read through an F/V converter (NJM4151) and a 12-bit ADC, input limited to
 0–5 V and quantised to 8 bits (PWM), t_s = 0.01 s. The paper gives no motor constants; the values
 below are those of a small 12 V gear motor of this type run at 5 V, chosen so that the paper's
-operating point (20 → 30 rpm at the output shaft) needs about 1–1.5 V:
+operating point (20 → 30 rpm at the output shaft) needs about 1–1.5 V, and so that the
+Ziegler–Nichols PID's response to the filtered step overshoots, as the paper's y₀₀ of Fig. 6 does
+(V-Tiger's response "had smaller overshoot and settling time" than it):
 
-* ``gain_rpm_per_v`` 25 rpm/V at the output shaft beyond the friction voltage, with the mechanical
-  time constant ``tau_mech`` 60 ms and the electrical ``tau_elec`` 3 ms (armature L/R);
+* ``gain_rpm_per_v`` 25 rpm/V at the output shaft beyond the friction voltage (the 12 V,
+  ≈ 280 rpm version of this motor), with the electrical time constant ``tau_elec`` 3 ms
+  (armature L/R) and the mechanical ``tau_mech`` 0.2 s (rotor plus the gearhead's and the
+  coupled encoder disc's reflected inertia);
 * ``friction_v`` 0.4 V: the Coulomb friction the driver must overcome before the shaft turns (a
   dead band at the input, far below the operating point);
-* the F/V converter's ripple filter, first order with ``tau_fv`` 20 ms, then the ADC: 12 bits over
-  ``adc_range_rpm`` 0–100 rpm (0.024 rpm per count);
-* the encoder's pulse-rate ripple and electrical noise after the F/V converter: white noise of
-  ``noise_std_rpm`` 0.3 rpm (the pulse rate at 25 rpm is only ≈ 106 Hz against a 100 Hz sample
-  rate, so a single run is noisy: the paper averaged 50 of them).
+* the F/V converter's smoothing, first order with ``tau_fv`` 0.1 s. The encoder's pulse rate at
+  25 rpm is only 25/60 · 21.3 · 12 ≈ 106 Hz, so the converter needs a long time constant: 0.1 s
+  leaves a ripple of 1/(2π · 106 Hz · 0.1 s) ≈ 1.5 % of the speed, ≈ 0.3 rpm, which is
+  ``noise_std_rpm`` (white, after the converter, with its electrical noise): one run is noisy
+  and the paper averaged 50 of them;
+* the ADC: 12 bits over ``adc_range_rpm`` 0–100 rpm (0.024 rpm per count);
+* ``input_delay`` one sample: the microcomputer writes the PWM duty computed from y(k) at the
+  next tick (computation and PWM update take a sample).
 
-The measured output is the speed in rpm after filter and ADC; the input the driver applies is
-clipped to [0, 5] V and rounded to 5/255 V.
+The measured output is the speed in rpm after the converter, noise and ADC; :meth:`DCMotor.true_output`
+is the converter's output without noise and ADC. The input the driver applies is clipped to
+[0, 5] V and rounded to 5/255 V. With these values the linear model has the ultimate gain
+K_u = 0.70 V/rpm at T_u = 0.221 s, and the ZN PID's response to the filtered 20 → 30 rpm step
+overshoots by about 7 % and settles (2 %) in about 0.5 s.
 """
 
 from __future__ import annotations
@@ -35,9 +45,10 @@ class DCMotor(Plant):
     """Simulated geared DC motor speed loop (parameters in the module doc)."""
 
     def __init__(self, name: str = "dc_motor", sample_time: float = 0.01, gain_rpm_per_v: float = 25.0,
-                 tau_mech: float = 0.06, tau_elec: float = 0.003, friction_v: float = 0.4, tau_fv: float = 0.02,
+                 tau_mech: float = 0.2, tau_elec: float = 0.003, friction_v: float = 0.4, tau_fv: float = 0.1,
                  input_limits: tuple[float, float] = (0.0, 5.0), input_bits: int = 8, adc_bits: int = 12,
-                 adc_range_rpm: float = 100.0, noise_std_rpm: float = 0.3, seed: int | None = 0):
+                 adc_range_rpm: float = 100.0, noise_std_rpm: float = 0.3, input_delay: int = 1,
+                 seed: int | None = 0):
         self.name = str(name)
         self.sample_time = positive_time(sample_time, "sample_time")
         for key, v in (("gain_rpm_per_v", gain_rpm_per_v), ("tau_mech", tau_mech), ("tau_elec", tau_elec),
@@ -48,6 +59,9 @@ class DCMotor(Plant):
             raise ConfigError("friction_v", f"must be non-negative, got {friction_v!r}")
         if not noise_std_rpm >= 0:
             raise ConfigError("noise_std_rpm", f"must be non-negative, got {noise_std_rpm!r}")
+        if isinstance(input_delay, bool) or not isinstance(input_delay, int) or input_delay < 0:
+            raise ConfigError("input_delay", f"must be a whole number of samples >= 0, got {input_delay!r}")
+        self.input_delay = input_delay
         lo, hi = (float(v) for v in input_limits)
         if not lo < hi:
             raise ConfigError("input_limits", f"lower limit {lo} must be below upper limit {hi}")
@@ -65,7 +79,10 @@ class DCMotor(Plant):
 
         sysd = control.sample_system(control.ss(control.tf([self.gain], list(den))), self.sample_time, method="zoh")
         self._a, self._b, self._c = (np.asarray(m, dtype=float) for m in (sysd.A, sysd.B[:, 0], sysd.C[0]))
-        self._model = discretise(np.array([self.gain]), den, self.sample_time, "zoh")
+        model = discretise(np.array([self.gain]), den, self.sample_time, "zoh")
+        if input_delay:
+            model = DiscreteTF(b=np.concatenate([np.zeros(input_delay), model.b]), a=model.a, ts=model.ts)
+        self._model = model
         self.reset()
 
     def linear_model(self) -> DiscreteTF:
@@ -74,10 +91,15 @@ class DCMotor(Plant):
 
     def reset(self, seed: int | None = None) -> None:
         self._x = np.zeros(self._a.shape[0])
+        self._pending = [0.0] * self.input_delay
         self._rng = np.random.default_rng(self.seed if seed is None else seed)
 
+    def true_output(self) -> float:
+        """The F/V converter's output (rpm), before its noise and the ADC."""
+        return float(self._c @ self._x)
+
     def output(self) -> float:
-        y = float(self._c @ self._x)
+        y = self.true_output()
         if self.noise_std:
             y += self.noise_std * self._rng.standard_normal()
         y = min(max(y, 0.0), self.adc_range)
@@ -90,6 +112,10 @@ class DCMotor(Plant):
         ua = min(max(float(u), lo), hi)
         if self.input_quantum:
             ua = lo + self.input_quantum * round((ua - lo) / self.input_quantum)
+        applied = ua
+        if self.input_delay:
+            self._pending.append(ua)
+            ua = self._pending.pop(0)
         drive = max(ua - self.friction_v, 0.0)
         self._x = self._a @ self._x + self._b * drive
-        return ua
+        return applied

@@ -72,10 +72,13 @@ class LinearPlant(Plant):
         self._rng = np.random.default_rng(self.seed if seed is None else seed)
 
     def output(self) -> float:
-        y = float(self.ss[2] @ self._x)
+        y = self.true_output()
         if self.noise_std:
             y += self.noise_std * self._rng.standard_normal()
         return self._quantise_output(y)
+
+    def true_output(self) -> float:
+        return float(self.ss[2] @ self._x)
 
     def apply(self, u: float) -> float:
         ua = float(self.actuate(np.asarray(u)))

@@ -156,13 +156,16 @@ class UltrasonicMotor(Plant):
         return self.load
 
     def output(self) -> float:
-        # the encoder sits behind the shaft coupling's resonance, if any (strictly proper: state only)
-        y = self._theta if self._coupling is None else self._coupling.output
+        y = self.true_output()
         if self.encoder_noise_std:
             y += self.encoder_noise_std * self._rng.standard_normal()
         if self.encoder_resolution:
             y = self.encoder_resolution * round(y / self.encoder_resolution)
         return y
+
+    def true_output(self) -> float:
+        # the encoder sits behind the shaft coupling's resonance, if any (strictly proper: state only)
+        return self._theta if self._coupling is None else self._coupling.output
 
     def actuate(self, u: float) -> float:
         """The phase difference the driver applies: limited to ±input_limit, in steps of input_quantum."""

@@ -17,12 +17,14 @@ data:
 acquire:
   warmup_s: 5.0             # reach 20 rpm before recording
   repeats: 50
-  # ZN by the ultimate-sensitivity method on the motor's linear model (Ku = 0.468 V/rpm, Tu = 0.0712 s):
+  # ZN by the ultimate-sensitivity method on the motor's linear model (Ku = 0.7018 V/rpm, Tu = 0.2208 s):
   # KP = 0.6 Ku, KI = KP / (Tu / 2), KD = KP Tu / 8
-  initial_params: {KP: 0.281, KI: 7.89, KD: 0.0025}
+  initial_params: {KP: 0.4211, KI: 3.813, KD: 0.011625}
 
 validate:
   repeats: 50
 
 method:
   prefilter: [average_repeats, remove_offset]
+  steady_window_s: 2.0      # the last 2 s are steady: anchor the periodic extension on their mean
+  max_frf_error: 0.2        # margins on the band where G = y0/u0 is known to 20 % (1.6 dB, 11.5 deg) from the runs

@@ -14,5 +14,7 @@ bounds: null                  # {lb, ub}; null: search_range x the initial gains
 search_range: [0.0, 2.0]      # the paper: 0 to twice the ZN gains
 require_steady_state: false   # true: refuse data whose ends are not steady (A6) instead of warning
 rest_tolerance: 1.0e-3         # refuse candidates not back at rest at the end of the period (wrap-around)
+max_frf_error: null           # repeated runs: margins only where G's relative error (from the runs) is below this
+steady_window_s: null         # noisy data: anchor eq (3) on the mean of this steady final stretch (s); null: eq (3)
 length_s: null                # use only the first length_s seconds of the step data (paper Fig. 5); null: all
 prefilter: []
