@@ -89,8 +89,9 @@ def plot_experiment(path: Path, t, r, u, y, title: str) -> Path:
     return _save(plt, fig, path)
 
 
-def plot_validation(path: Path, t, r, y, u, y_model, y0=None, u0=None, title: str = "") -> Path:
-    """Validation: y against M·r (and the initial y0), and u."""
+def plot_validation(path: Path, t, r, y, u, y_model, y0=None, u0=None, title: str = "", y_true=None,
+                    y_virtual=None) -> Path:
+    """Validation: y against M·r (and the initial y0, the noise-free y, the virtual prediction), and u."""
     plt, fig, ax = _figure(2)
     if y_model is not None:
         ax[0].plot(t, y_model, "k--", lw=1.2, label="M r (target)")
@@ -99,6 +100,10 @@ def plot_validation(path: Path, t, r, y, u, y_model, y0=None, u0=None, title: st
     if y0 is not None:
         ax[0].plot(t, y0, lw=0.9, alpha=0.6, color="tab:gray", label="y0 (initial)")
     ax[0].plot(t, y, lw=1.2, color="tab:blue", label="y (tuned)")
+    if y_true is not None:
+        ax[0].plot(t, y_true, lw=1.0, color="tab:green", label="y without noise (tuned)")
+    if y_virtual is not None:
+        ax[0].plot(t, y_virtual, "k:", lw=1.4, label="virtual y (predicted from the data)")
     ax[0].set_ylabel("output")
     ax[0].legend(loc="best")
     if u0 is not None:

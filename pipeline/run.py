@@ -304,6 +304,15 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
     return doc
 
 
+def _headline(metrics: Mapping[str, float]) -> str:
+    """J when the method has a reference model, else the step figures."""
+    if "J" in metrics:
+        return f"J = {metrics['J']:.4g}"
+    if "settling_time_s" in metrics:
+        return f"settling {metrics['settling_time_s']:.3g} s, overshoot {metrics.get('overshoot_pct', float('nan')):.3g} %"
+    return ""
+
+
 def write_outputs(out_dir: Path, state: Mapping[str, Any], doc: Mapping[str, Any], error: str | None) -> list[Path]:
     """summary.json first (so a finished result is never lost), then data, controller and plots."""
     from pipeline import record
@@ -332,13 +341,21 @@ def write_outputs(out_dir: Path, state: Mapping[str, Any], doc: Mapping[str, Any
                     files.append(conv)
         val = state.get("validation")
         if val is not None and val.loop is not None and not error:
+            # the initial data as the method saw it: the average of the runs of a repeated experiment
+            y0, u0 = (exp.y, exp.u) if exp.y_runs is None else (exp.y_runs.mean(axis=0), exp.u_runs.mean(axis=0))
             cols = {"t": exp.t, "r": val.loop.r, "u": val.loop.u, "y": val.loop.y}
+            noisy = val.loop.y_true is not None and np.any(val.loop.y_true != val.loop.y)
+            if noisy:
+                cols["y_true"] = val.loop.y_true
             if val.y_model is not None:
                 cols["y_model"] = val.y_model
+            if val.y_virtual is not None:
+                cols["y_virtual"] = val.y_virtual
             files.append(record.write_csv(out_dir / "validation.csv", cols))
             files.append(record.plot_validation(out_dir / "validation.png", exp.t, val.loop.r, val.loop.y, val.loop.u,
-                                                val.y_model, y0=exp.y, u0=exp.u,
-                                                title=f"{doc['method']} on {doc['plant']}: J = {doc['metrics'].get('J', float('nan')):.4g}"))
+                                                val.y_model, y0=y0, u0=u0,
+                                                y_true=val.loop.y_true if noisy else None, y_virtual=val.y_virtual,
+                                                title=f"{doc['method']} on {doc['plant']}: {_headline(doc['metrics'])}"))
     except Exception as err:  # noqa: BLE001 - artifacts are extras; the summary is already safe
         log.warning("could not write all artifacts: %s", one_line(err))
     return files

@@ -36,6 +36,8 @@ class Validation:
     loop: LoopData | None
     y_model: np.ndarray | None
     notes: list[str] = field(default_factory=list)
+    #: the method's virtual prediction of the validated loop's output (V-Tiger), on the data's scale
+    y_virtual: np.ndarray | None = None
 
 
 def tracking_cost(y: np.ndarray, r: np.ndarray, m: DiscreteTF | None) -> tuple[float | None, np.ndarray | None]:
@@ -234,7 +236,9 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         offset = float(((pref.meta if pref is not None else {}).get("operating_point") or {}).get("y", 0.0))
         y = data.y if data.y_true is None else data.y_true
         n = min(virtual.size, y.size)
-        metrics["virtual_error_max"] = float(np.max(np.abs(y[:n] - (virtual[:n] + offset))))
+        y_virtual = np.full(y.size, np.nan)
+        y_virtual[:n] = virtual[:n] + offset
+        metrics["virtual_error_max"] = float(np.max(np.abs(y[:n] - y_virtual[:n])))
     g = plant.linear_model()
     if g is not None:
         metrics.update(loop_metrics(g, c))
@@ -244,4 +248,5 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         if not getattr(plant, "is_linear", True):
             notes.append("margins and stability are those of the plant's linear part "
                          "(saturation/quantisation/dead zone excluded)")
-    return Validation(metrics=metrics, loop=data, y_model=yd, notes=notes)
+    return Validation(metrics=metrics, loop=data, y_model=yd, notes=notes,
+                      y_virtual=y_virtual if virtual is not None and reference is None else None)

@@ -186,18 +186,114 @@ def test_g1_g9_claims_on_the_true_loop(tmp_path):
         assert m["virtual_error_max"] < 2e-3, d["plant"]
 
 
-def test_dc_motor_preset(run):
-    """Without noise and quantisation the virtual response is exact and V-Tiger beats ZN on the true
-    loop; with them (the preset) the run completes and reports both."""
+def test_dc_motor_preset_beats_zn_with_the_noise_on(run):
+    """Section 4: with 0.3 rpm noise, 8-bit PWM and the 12-bit ADC on, V-Tiger improves both the
+    overshoot and the settling time of the ZN loop, judged on the true (noise-free) output of the
+    simulated loop, within the constraints; its virtual response predicts that loop."""
+    doc, out = run("experiment=vtiger_dc_motor", "plant=dc_motor", "method=vtiger")
+    assert doc["status"] == "ok", doc["error"]
+    m = doc["metrics"]
+    assert m["overshoot_pct"] < m["initial_overshoot_pct"] and m["overshoot_pct"] <= 3.0
+    assert m["settling_time_s"] < 0.8 * m["initial_settling_time_s"]
+    assert m["gain_margin_db"] >= 3.0 and m["phase_margin_deg"] >= 20.0
+    assert m["virtual_settling_time_s"] == pytest.approx(m["settling_time_s"], abs=0.03)
+    assert m["virtual_error_max"] < 0.2  # rpm: the width of the 2 % band of the 10 rpm step
+    assert 2.0 < m["virtual_band_hz"] < 50.0  # margins judged below where the noise decides G
+    assert "measured_settling_time_s" in m and "initial_measured_overshoot_pct" in m
+    cols = open(out / "validation.csv").readline().strip().split(",")
+    assert {"y_true", "y_virtual"} <= set(cols)
+
+
+def test_dc_motor_without_noise_is_exact(run):
+    """Without noise and quantisation the virtual response is exact and V-Tiger beats ZN."""
     doc, _ = run("experiment=vtiger_dc_motor", "plant=dc_motor", "method=vtiger", "plant.input_bits=0",
                  "plant.noise_std_rpm=0", "plant.adc_bits=0", "acquire.repeats=1", "validate.repeats=1",
-                 "optimiser.iters=20", "method.prefilter=[remove_offset]")
+                 "optimiser.iters=20", "method.prefilter=[remove_offset]", "method.max_frf_error=null")
     assert doc["status"] == "ok", doc["error"]
     m = doc["metrics"]
     assert m["virtual_error_max"] < 1e-6
     assert m["settling_time_s"] < m["initial_settling_time_s"]
     assert m["overshoot_pct"] <= 3.0
-    doc, _ = run("experiment=vtiger_dc_motor", "plant=dc_motor", "method=vtiger", "acquire.repeats=5",
-                 "validate.repeats=5", "optimiser.iters=5")
-    assert doc["status"] == "ok", doc["error"]
-    assert "initial_overshoot_pct" in doc["metrics"] and "virtual_error_max" in doc["metrics"]
+    assert "measured_settling_time_s" not in m  # nothing to tell apart without noise
+
+
+def test_dc_motor_preset_starts_from_the_zn_pid_of_its_plant():
+    """The preset's initial gains are the ultimate-sensitivity ZN rule applied to the motor model."""
+    import control
+    from hydra.utils import instantiate
+
+    from conftest import compose
+
+    cfg = compose(["experiment=vtiger_dc_motor"])
+    gm, _, wpc, _ = control.margin(instantiate(cfg.plant).linear_model().to_control())
+    ku, tu = gm, 2 * np.pi / wpc
+    kp = 0.6 * ku
+    init = cfg.acquire.initial_params
+    np.testing.assert_allclose([init.KP, init.KI, init.KD], [kp, kp / (tu / 2), kp * tu / 8], rtol=2e-3)
+
+
+def _noisy_step_runs(runs, sigma, seed, n=600, k_step=100):
+    """Open-loop step runs of a first-order lag with white output noise: (u (R, n), y (R, n), G)."""
+    from scipy import signal
+
+    b, a = [0.0, 0.1], [1.0, -0.9]  # G(z) = 0.1 z^-1 / (1 - 0.9 z^-1)
+    u = np.zeros(n)
+    u[k_step:] = 1.0
+    y = signal.lfilter(b, a, u)
+    rng = np.random.default_rng(seed)
+    return np.tile(u, (runs, 1)), y + sigma * rng.standard_normal((runs, n)), (b, a)
+
+
+def test_steady_levels_remove_the_endpoint_noise_from_the_extension():
+    """Eq (3) anchors the mirror on single samples, whose noise becomes a square wave over the period
+    (a 1/omega error in every bin); the mean of the steady end and of the rest removes it."""
+    from methods.vtiger import extend, steady_levels
+
+    x = np.array([0.0, 1.0, 3.0, 4.0, 4.0])
+    np.testing.assert_array_equal(periodic_extension(x, *steady_levels(x, 1, 1)), periodic_extension(x))
+    errors = {"eq3": [], "levels": []}
+    w = 2 * np.pi / 1200  # the fundamental of the 1200-sample period
+    for seed in range(20):
+        u, y, (b, a) = _noisy_step_runs(1, 0.05, seed)
+        g_true = (b[1] * np.exp(-1j * w)) / (1 - 0.9 * np.exp(-1j * w))
+        for key, levels in (("eq3", None), ("levels", steady_levels(y[0], 100, 300))):
+            g = np.fft.rfft(extend(y[0], 0, levels))[1] / np.fft.rfft(extend(u[0], 0))[1]
+            errors[key].append(abs(g / g_true - 1))
+    assert np.sqrt(np.mean(np.square(errors["levels"]))) < 0.25 * np.sqrt(np.mean(np.square(errors["eq3"])))
+
+
+def test_frf_relative_error_matches_the_scatter_of_the_estimate():
+    """The error of G predicted from one set of runs equals the scatter of G over independent sets."""
+    from methods.vtiger import extend, frf_relative_error, steady_levels
+
+    bins = np.array([1, 9, 25])  # where the error is small enough for the linearisation (< 0.5)
+    predicted, estimates = [], []
+    for seed in range(60):
+        u, y, (b, a) = _noisy_step_runs(10, 0.2, seed)
+        predicted.append(frf_relative_error(u, y, 100, 300, 0)[bins])
+        ym, um = y.mean(axis=0), u.mean(axis=0)
+        ym = ym - ym[:100].mean()
+        estimates.append(np.fft.rfft(extend(ym, 0, steady_levels(ym, 100, 300)))[bins] / np.fft.rfft(extend(um, 0))[bins])
+    w = 2 * np.pi * bins / 1200
+    g_true = 0.1 * np.exp(-1j * w) / (1 - 0.9 * np.exp(-1j * w))
+    actual = np.sqrt(np.mean(np.abs(np.array(estimates) / g_true - 1) ** 2, axis=0))
+    np.testing.assert_allclose(np.mean(predicted, axis=0), actual, rtol=0.3)
+    assert actual[-1] > 20 * actual[0]  # and it grows with frequency, as the step's spectrum falls
+
+
+def test_true_output_is_the_measurement_without_its_noise():
+    """Both simulation paths record y_true, and y - y_true is exactly the plant's noise sequence."""
+    for limits in (None, (-50.0, 50.0)):  # the vectorised path, and the stepwise one (a saturation)
+        plant = LinearPlant(*G1, sample_time=TS, noise_std=0.01, seed=4, input_limits=limits)
+        d = closed_loop(plant, pid(TS).tf(ZN), np.ones(500), seed=4)
+        np.testing.assert_allclose(d.y - d.y_true, plant.noise(500, 4), atol=1e-12)
+
+
+@pytest.mark.parametrize("overrides,match", [
+    (["method.steady_window_s=-1"], "method.steady_window_s: must be a positive number"),
+    (["method.steady_window_s=30"], "method.steady_window_s: 30.0 s is longer than the data"),
+    (["method.max_frf_error=0"], "method.max_frf_error: must be positive"),
+])
+def test_vtiger_noise_options_bad_input(run, capsys, overrides, match):
+    doc, _ = run("plant=g1", "method=vtiger", "data.duration=20", "optimiser.iters=2", *overrides, expect_fail=True)
+    assert match in doc["error"], doc["error"]
