@@ -39,6 +39,9 @@ from methods.optim.least_squares import LeastSquares
 
 log = logging.getLogger(__name__)
 
+#: Relative frequency step of the grid the margins are judged on (see :class:`VirtualLoop`).
+MARGIN_GRID_STEP = 0.005
+
 
 def _rfft(x, axis=-1):
     from scipy import fft
@@ -46,10 +49,10 @@ def _rfft(x, axis=-1):
     return fft.rfft(x, axis=axis, workers=-1)
 
 
-def _irfft(x, n, axis=-1):
+def _irfft(x, n, axis=-1, workers=-1):
     from scipy import fft
 
-    return fft.irfft(x, n=n, axis=axis, workers=-1)
+    return fft.irfft(x, n=n, axis=axis, workers=workers)
 
 
 # -- data ---------------------------------------------------------------------------------------
@@ -104,7 +107,7 @@ def tail_continuation(x: np.ndarray, length: int) -> np.ndarray:
 
 def extend(x00: np.ndarray, hold: int, levels: tuple[float, float] | None = None) -> np.ndarray:
     """One period for eqs (2)–(3): ``x₀₀`` continued past its end (its settling tail) for ``hold`` ×
-    its length and up to an FFT-friendly length, then extended periodically.
+    its length and up to an even, FFT-friendly length, then extended periodically.
 
     With ``levels`` (start, end) the mirror is anchored on them and the continuation holds the end
     level (a noisy tail has no exponential to continue).
@@ -112,7 +115,8 @@ def extend(x00: np.ndarray, hold: int, levels: tuple[float, float] | None = None
     from scipy.fft import next_fast_len
 
     x00 = np.asarray(x00, dtype=float)
-    extra = next_fast_len(x00.size * (1 + hold)) - x00.size
+    # an even half period 2M with M FFT-friendly: the virtual loop's half-period transforms have length M
+    extra = 2 * next_fast_len(-(-x00.size * (1 + hold) // 2)) - x00.size
     if levels is None:
         return periodic_extension(np.concatenate([x00, tail_continuation(x00, extra)]))
     start, end = levels
@@ -293,65 +297,196 @@ class VirtualLoop:
             if over.size:
                 excited[over[0]:] = False
                 self.band_hz = float(self.sel[max(over[0] - 1, 0)] / (n * ts))
-        self.exc = np.flatnonzero(excited)  # positions in sel
-        self.bins = self.sel[self.exc]
+        exc = np.flatnonzero(excited)  # positions in sel
+        # The margins need the loop on a grid fine enough to interpolate its crossings, not on every
+        # bin: above the lowest bins, keep one bin per 0.5 % step in frequency (≈ 460 per decade).
+        # (The Nyquist count needs every bin: the angle of 1 + L must be followed continuously.)
+        self.exc_all = exc
+        self.g_over_den_all = self.Y0s[exc] / self.U0s[exc] / self.den[exc]
+        cell = np.floor(np.log(np.maximum(self.sel[exc], 1)) / np.log1p(MARGIN_GRID_STEP))
+        self.exc = exc = exc[np.unique(cell, return_index=True)[1]] if exc.size else exc
+        self.bins = self.sel[exc]
         self.omega = self.bins * 2 * np.pi / (n * ts)
-        self.g = self.Y0s[self.exc] / self.U0s[self.exc]  # G(jω) = y₀/u₀ at the excited bins
+        self.g = self.Y0s[exc] / self.U0s[exc]  # G(jω) = y₀/u₀ at the excited bins
+        self.g_over_den = self.g / self.den[exc]  # L = G·B/A = B·(G/A)
+        # The candidate-independent factors of eqs (7)–(9), as separate real and imaginary planes:
+        # the per-candidate arithmetic is done on real arrays, which numpy vectorises far better
+        # than complex ones (complex division in particular).
+        planes = lambda z: (np.ascontiguousarray(z.real, dtype=self.rdtype),  # noqa: E731
+                            np.ascontiguousarray(z.imag, dtype=self.rdtype))
+        self.zr, self.zi = planes(self.zp)
+        self.y0_ri = planes(self.Y0s)
+        self.du0_ri = planes(self.den * self.U0s)
+        # (with the inverse DFT's 1/n folded in)
+        self.ry0_ri, self.ru0_ri = planes(self.Rs * self.Y0s / n), planes(self.Rs * self.U0s / n)
+
+    #: Candidates processed together: a block's working set (a dozen planes of a few thousand bins
+    #: and its spectrum) stays in the CPU cache, which makes the arithmetic about twice as fast as
+    #: on the whole population at once.
+    block = 8
 
     def numerators(self, theta: np.ndarray) -> np.ndarray:
+        """B(e^{jω}) of every candidate at DC and the odd bins (complex, (P, S))."""
         nums = self.controller.numerators(np.atleast_2d(theta)).astype(self.rdtype)
-        return nums @ self.zp[: nums.shape[1]]
+        w = nums.shape[1]
+        return nums @ self.zr[:w] + 1j * (nums @ self.zi[:w])
 
-    def response(self, theta: np.ndarray, want_u: bool = True) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-        """(y (P, L), u (P, L) or None, K(jω) at the excited bins (P, F))."""
-        num = self.numerators(theta)
-        p = num.shape[0]
+    def loop(self, theta: np.ndarray, full: bool = False) -> np.ndarray:
+        """The loop L(jω) = G(jω)K(jω) of every candidate at the margin grid's bins (``full``: at
+        every excited bin), with G = y₀/u₀ from the data."""
+        nums = self.controller.numerators(np.atleast_2d(theta)).astype(self.rdtype)
+        exc, gd = (self.exc_all, self.g_over_den_all) if full else (self.exc, self.g_over_den)
+        w = nums.shape[1]
+        return (nums @ self.zr[:w, exc] + 1j * (nums @ self.zi[:w, exc])) * gd
+
+    def _blocks(self, theta: np.ndarray):
+        """Per block of candidates: (rows, 1/r₁ as real and imaginary planes, two work planes)."""
+        nums = self.controller.numerators(np.atleast_2d(theta)).astype(self.rdtype)
+        p, w = nums.shape
+        size = min(self.block, p)
+        planes = np.empty((8, size, self.zr.shape[1]), dtype=self.rdtype)
+        (yr, yi), (dr, di) = self.y0_ri, self.du0_ri
+        for s0 in range(0, p, size):
+            k = min(size, p - s0)
+            nr, ni, qr, qi, inv, gr, gi, tmp = planes[:, :k]
+            np.matmul(nums[s0:s0 + k], self.zr[:w], out=nr)  # B(e^{jω}) at DC and the odd bins
+            np.matmul(nums[s0:s0 + k], self.zi[:w], out=ni)
+            with np.errstate(all="ignore"):
+                np.multiply(nr, yr, out=qr)  # q = B r₁ = A u₀ + B y₀ (eq 7 times B)
+                qr -= np.multiply(ni, yi, out=tmp)
+                qr += dr
+                np.multiply(nr, yi, out=qi)
+                qi += np.multiply(ni, yr, out=tmp)
+                qi += di
+                np.multiply(qr, qr, out=inv)  # 1/|q|²
+                inv += np.multiply(qi, qi, out=tmp)
+                np.reciprocal(inv, out=inv)
+                np.multiply(nr, qr, out=gr)  # B/q = 1/r₁
+                gr += np.multiply(ni, qi, out=tmp)
+                gr *= inv
+                np.multiply(ni, qr, out=gi)
+                gi -= np.multiply(nr, qi, out=tmp)
+                gi *= inv
+            yield slice(s0, s0 + k), gr, gi, (qr, qi)
+
+    def _transform(self, gr: np.ndarray, gi: np.ndarray, factor: tuple[np.ndarray, np.ndarray],
+                   work: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """The first half period of the inverse DFT of (1/r₁)·factor, and the period's last sample.
+
+        The spectrum lives on DC and the odd bins m = 2l + 1 of a period n = 4M, so with
+        Z_l = X_{2l+1}, x(k) = X₀/n + (2/n)·Σ_l [Re Z_l cos(π(2l+1)k/2M) − Im Z_l sin(π(2l+1)k/2M)]:
+        a DCT-II and a DST-II of length M give the half period k < 2M (the other half is its
+        mirror, x(k + 2M) = 2X₀/n − x(k)), at about half the cost of the full inverse real FFT.
+        Bins where r₁ = 0 (q = 0) contribute nothing (section 2.1).
+        """
+        from scipy import fft
+
+        fr, fi = factor  # scaled by 1/n at construction (the inverse DFT's normalisation)
+        zr, zi = work
+        m = self.n // 4
         with np.errstate(all="ignore"):
-            r1 = self.den[None, :] / num * self.U0s + self.Y0s  # eq (7)
-            a1 = np.abs(r1)
-            zero = a1 <= 1e-12 * np.max(a1, axis=1, keepdims=True)
-            ratio = np.where(zero, 0.0, self.Rs / np.where(zero, 1.0, r1))  # r/r₁, 0 where r₁ = 0
-            spec = np.zeros((p, self.n // 2 + 1), dtype=self.cdtype)
-            spec[:, self.sel] = ratio * self.Y0s
-            y_full = _irfft(spec, n=self.n, axis=-1)  # eq (8), one whole period
-            y = y_full[:, : self.n_seg]
+            x, dc = self._half_period(gr, gi, fr, fi, zr, zi, m)
+            if not np.isfinite(x[:, -1]).all():  # a non-finite bin spreads over the whole block
+                for g in (gr, gi):
+                    g[~np.isfinite(g)] = 0.0
+                x, dc = self._half_period(gr, gi, fr, fi, zr, zi, m)
+        return x, 2 * dc - x[:, -1]
+
+    def _half_period(self, gr, gi, fr, fi, zr, zi, m):
+        from scipy import fft
+
+        np.multiply(gr, fr, out=zr)  # Z = (1/r₁)·factor
+        zr -= gi * fi
+        np.multiply(gr, fi, out=zi)
+        zi += gi * fr
+        c = fft.dct(zr[:, 1:], type=2, axis=-1, workers=1)  # 2 Σ Re Z_l cos(π k (2l+1)/2M), k < M
+        s = fft.dst(zi[:, 1:], type=2, axis=-1, workers=1)  # 2 Σ Im Z_l sin(π (k+1)(2l+1)/2M)
+        dc = zr[:, :1]
+        x = np.empty((zr.shape[0], 2 * m), dtype=self.rdtype)
+        np.add(c, dc, out=x[:, :m])
+        x[:, 1:m] -= s[:, : m - 1]
+        # k = 2M − j: the cosine part changes sign, the sine part does not
+        np.subtract(dc, c[:, :0:-1], out=x[:, m + 1:])
+        x[:, m] = dc[:, 0]
+        x[:, m:] -= s[:, ::-1]
+        return x, dc[:, 0]
+
+    def response(self, theta: np.ndarray, want_u: bool = True, full_loop: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """(y (P, L), u (P, L) or None, the loop G(jω)K(jω) at the margin grid's bins (P, F)).
+
+        With K = B/A at the bins, eqs (7)–(9) are y = (B/q)·r·y₀ and u = (B/q)·r·u₀ with
+        q = B·r₁ = A·u₀ + B·y₀, so B/q = 1/r₁. ``full_loop``: the loop at every excited bin.
+        Sets ``last_residual``, |y| at the end of the period.
+        """
+        theta = np.atleast_2d(theta)
+        p = theta.shape[0]
+        y = np.empty((p, self.n_seg), dtype=self.rdtype)
+        u = np.empty((p, self.n_seg), dtype=self.rdtype) if want_u else None
+        self.last_residual = np.empty(p, dtype=self.rdtype)
+        for rows, gr, gi, work in self._blocks(theta):
+            half, last = self._transform(gr, gi, self.ry0_ri, work)  # eq (8)
+            y[rows] = half[:, : self.n_seg]
             # a loop that settles within the half period is back at rest at the end of the period
-            self.last_residual = np.abs(y_full[:, -1])
-            u = None
+            self.last_residual[rows] = np.abs(last)
             if want_u:
-                spec[:, self.sel] = ratio * self.U0s
-                u = _irfft(spec, n=self.n, axis=-1)[:, : self.n_seg]  # eq (9) as (r/r₁) u₀
-            k = num[:, self.exc] / self.den[None, self.exc]
-        return y, u, k
+                u[rows] = self._transform(gr, gi, self.ru0_ri, work)[0][:, : self.n_seg]  # eq (9) as (r/r₁) u₀
+        return y, u, self.loop(theta, full_loop)
+
+    def figures(self, theta: np.ndarray, t: np.ndarray, start: int) -> dict[str, np.ndarray]:
+        """Overshoot and settling time of the virtual step responses from sample ``start`` on and
+        the residual at the end of the period, block by block without keeping y (the optimiser's
+        path)."""
+        theta = np.atleast_2d(theta)
+        p = theta.shape[0]
+        out = {key: np.empty(p) for key in ("overshoot_pct", "settling_time_s", "final", "last_residual")}
+        out["finite"] = np.empty(p, dtype=bool)
+        for rows, gr, gi, work in self._blocks(theta):
+            half, last = self._transform(gr, gi, self.ry0_ri, work)
+            figs = step_figures(t, half[:, start: self.n_seg], rise=False)
+            for key in ("overshoot_pct", "settling_time_s", "final"):
+                out[key][rows] = figs[key]
+            out["last_residual"][rows] = np.abs(last)
+            out["finite"][rows] = np.isfinite(last) & np.isfinite(figs["final"])
+        return out
 
 
 # -- step figures, vectorised over a population ------------------------------------------------
 def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold: float = 0.02,
-                 tail: int | None = None) -> dict[str, np.ndarray]:
+                 tail: int | None = None, rise: bool = True) -> dict[str, np.ndarray]:
     """Overshoot (%), settling time (2 %) and rise time (10–90 %) of each row of ``y``.
 
     The definitions are python-control's ``step_info`` with the final value taken as the mean of
     the last ``tail`` samples (default 2 % of them, at least 3), which
-    :func:`pipeline.validate.step_metrics` uses too.
+    :func:`pipeline.validate.step_metrics` uses too. ``rise=False`` skips the rise time (NaN), which
+    the optimiser does not need.
     """
-    y = np.atleast_2d(y) - baseline
-    n = y.shape[1]
+    y = np.atleast_2d(y)
+    if baseline:
+        y = y - baseline
+    p, n = y.shape
     tail = tail or max(3, n // 50)
     final = y[:, -tail:].mean(axis=1)
-    sgn = np.sign(final)
     with np.errstate(all="ignore"):
-        peak = np.max(sgn[:, None] * y, axis=1)
+        peak = np.where(final >= 0, y.max(axis=1), -y.min(axis=1))  # max of sign(final)·y
         overshoot = np.where(np.abs(peak) > np.abs(final), 100 * (np.abs(peak) - np.abs(final)) / np.abs(final), 0.0)
-        outside = np.abs(y / final[:, None] - 1) >= threshold
-    last = np.where(outside.any(axis=1), n - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
+        dev = np.divide(y, final[:, None])
+        dev -= 1
+        outside = np.abs(dev, out=dev) >= threshold
+    back = np.argmax(outside[:, ::-1], axis=1)  # samples from the end to the last one outside the band
+    last = np.where(outside[np.arange(p), n - 1 - back], n - 1 - back, -1)
     settled = last + 1
     settling = np.where(settled < n, t[np.minimum(settled, n - 1)], np.inf)
-    lo = np.argmax(sgn[:, None] * (y - 0.1 * final[:, None]) >= 0, axis=1)
-    hi = np.argmax(sgn[:, None] * (y - 0.9 * final[:, None]) >= 0, axis=1)
-    rise = t[hi] - t[lo]
+    if rise:
+        sgn = np.sign(final)[:, None]
+        lo = np.argmax(sgn * (y - 0.1 * final[:, None]) >= 0, axis=1)
+        hi = np.argmax(sgn * (y - 0.9 * final[:, None]) >= 0, axis=1)
+        rise_time = t[hi] - t[lo]
+    else:
+        rise_time = np.full(p, np.nan)
     bad = ~np.isfinite(final) | (final == 0)
     return {"overshoot_pct": np.where(bad, np.inf, overshoot), "settling_time_s": np.where(bad, np.inf, settling),
-            "rise_time_s": np.where(bad, np.inf, rise), "final": final}
+            "rise_time_s": np.where(bad, np.inf, rise_time), "final": final}
 
 
 def frequency_margins(loop: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -544,45 +679,73 @@ class VTiger(Method):
                                             single=not precise, levels=step["levels"], frf_error=step.get("frf_error"),
                                             max_frf_error=self.max_frf_error)
         theta = np.atleast_2d(theta)
-        y, u, k = model.response(theta, want_u=want_u)
+        p = theta.shape[0]
         start = max(step["k_step"], step["pad"])
-        figs = step_figures(step["t"][start:], y[:, start:])
-        loop = model.g[None, :] * k
+        nyquist = bool(self.open_loop_unstable_poles)
+        # the frequency-domain checks first: they need K at a few hundred bins only
+        full = model.loop(theta, full=nyquist)
+        loop = full[:, np.searchsorted(model.exc_all, model.exc)] if nyquist else full  # margins on their grid
         gm, pm = frequency_margins(loop, model.omega)
         if model.band_hz is not None and loop.shape[1]:
             # Beyond the band the data cannot tell G: a loop still above unit gain at the band's edge
-            # has its gain crossover out of sight (its phase margin is unknown: counted as -180 deg), and a loop
-            # whose phase has not crossed -180 deg within the band is credited with the gain margin
-            # it has at the edge, -20 log10 |L|, not with an infinite one.
+            # has its gain crossover out of sight (its phase margin is unknown: counted as -180 deg),
+            # and a loop whose phase has not crossed -180 deg within the band is credited with the
+            # gain margin it has at the edge, -20 log10 |L|, not with an infinite one.
             edge = np.abs(loop[:, -1])
             with np.errstate(divide="ignore"):
                 pm = np.where(np.isinf(pm) & (edge >= 1.0), -180.0, pm)
                 gm = np.where(np.isinf(gm), -20 * np.log10(edge), gm)
         stable_inv = _zeros_inside(controller.numerators(theta), np.exp(-self.min_zero_decay * data.ts))
-        ok = stable_inv & np.all(np.isfinite(y), axis=1)
+        stable = np.ones(p, dtype=bool)
+        if nyquist:  # the encirclements on every bin
+            closed = np.concatenate([full, np.conj(full[:, ::-1])], axis=1)
+            stable = nyquist_encirclements(closed) == self.open_loop_unstable_poles
+        nan = np.full(p, np.nan)
+        if precise or want_u:
+            y, u, _ = model.response(theta, want_u=want_u)
+            figs = step_figures(step["t"][start:], y[:, start:], rise=precise)
+            finite, residual, timed = np.all(np.isfinite(y), axis=1), model.last_residual, np.ones(p, dtype=bool)
+        else:
+            # The optimiser's path. As the paper argues, the time response of a loop without its
+            # stability margins says nothing about the true one: candidates that fail A4, the
+            # margins or the Nyquist count are not given one (their figures are NaN), which saves
+            # a third of the work in a typical swarm. The others are done block by block.
+            y = u = None
+            timed = stable_inv & stable & (gm >= self.min_gain_margin_db) & (pm >= self.min_phase_margin_deg)
+            figs = {"overshoot_pct": nan.copy(), "settling_time_s": nan.copy(), "rise_time_s": nan}
+            finite, residual = np.ones(p, dtype=bool), np.zeros(p)
+            if timed.any():
+                part = model.figures(theta[timed], step["t"][start:], start)
+                for key in ("overshoot_pct", "settling_time_s"):
+                    figs[key][timed] = part[key]
+                finite[timed], residual[timed] = part["finite"], part["last_residual"]
         # A candidate whose loop has not settled within the half period wraps its tail around the
         # periodic extension; its virtual response is then not its step response: refuse it.
         step_size = max(float(np.abs(step["r00"][-1])), 1e-300)
-        wrap = model.last_residual / (self.rest_tolerance * step_size)
-        if self.open_loop_unstable_poles:
-            full = np.concatenate([loop, np.conj(loop[:, ::-1])], axis=1)
-            ok &= nyquist_encirclements(full) == self.open_loop_unstable_poles
+        wrap = residual / (self.rest_tolerance * step_size)
         return {"y": y, "u": u, "overshoot_pct": figs["overshoot_pct"], "settling_time_s": figs["settling_time_s"],
-                "rise_time_s": figs["rise_time_s"], "gain_margin_db": gm, "phase_margin_deg": pm, "ok": ok,
-                "a4": stable_inv, "wrap": wrap}
+                "rise_time_s": figs["rise_time_s"], "gain_margin_db": gm, "phase_margin_deg": pm,
+                "ok": stable_inv & stable & finite, "a4": stable_inv, "wrap": wrap, "timed": timed}
 
     def batch_cost(self, data, controller: LinearController, step: dict):
         horizon = step["u00"].size * data.ts
 
         def cost(theta: np.ndarray) -> np.ndarray:
             ev = self.evaluate(data, controller, theta, step)
-            violation = (np.maximum(ev["overshoot_pct"] - self.max_overshoot_pct, 0.0) / max(self.max_overshoot_pct, 1e-9)
-                         + np.maximum(self.min_gain_margin_db - ev["gain_margin_db"], 0.0) / max(self.min_gain_margin_db, 1e-9)
-                         + np.maximum(self.min_phase_margin_deg - ev["phase_margin_deg"], 0.0) / max(self.min_phase_margin_deg, 1e-9))
-            ts_ = np.minimum(ev["settling_time_s"], horizon)
-            # feasible: the settling time; infeasible: worse than any feasible point, by how much it
-            # violates; not settled within the half period (wrap-around): worse still
-            c = np.where(violation > 0, horizon + horizon * violation, ts_)
+            timed = ev["timed"]
+            v_margin = (np.maximum(self.min_gain_margin_db - ev["gain_margin_db"], 0.0) / max(self.min_gain_margin_db, 1e-9)
+                        + np.maximum(self.min_phase_margin_deg - ev["phase_margin_deg"], 0.0)
+                        / max(self.min_phase_margin_deg, 1e-9))
+            v_over = np.maximum(np.where(timed, ev["overshoot_pct"], 0.0) - self.max_overshoot_pct, 0.0) \
+                / max(self.max_overshoot_pct, 1e-9)
+            squash = lambda v: v / (1.0 + v)  # noqa: E731 - ranks violations within [0, 1)
+            # Tiers, each worse than the one before: feasible (the settling time, < horizon); margins
+            # met but overshoot too high (horizon · [1, 2)); margins not met (horizon · [2, 3), no
+            # time response computed); not settled within the half period, the virtual response
+            # being no step response then (≥ 10 horizon).
+            c = np.where(timed, np.minimum(ev["settling_time_s"], horizon), horizon)
+            c = np.where(timed & (v_over > 0), horizon * (1.0 + squash(v_over)), c)
+            c = np.where(~timed, horizon * (2.0 + squash(v_margin)), c)
             c = np.where(ev["wrap"] > 1, horizon * (10 + np.log10(np.maximum(ev["wrap"], 1.0))), c)
             return np.where(ev["ok"] & np.isfinite(c), c, PENALTY)
 
@@ -612,11 +775,18 @@ class VTiger(Method):
         if res.cost >= PENALTY:
             raise DataError("method", "no candidate satisfied A4 (stable K^-1) or gave a finite response")
         horizon = step["u00"].size * data.ts
-        if res.cost >= 10 * horizon:
+        best = self.evaluate(data, controller, res.x, step, want_u=True, precise=True)
+        if res.cost >= 10 * horizon or best["wrap"][0] > 1:
+            # (the best may be a candidate refused on its margins, whose time response the search
+            # never computed: its wrap-around shows here)
             raise DataError(data.meta.get("source", "data"),
                             "no candidate's loop settles within the half period of the periodic extension: "
                             "the step data is too short for V-Tiger (record longer, or raise method.hold)")
-        best = self.evaluate(data, controller, res.x, step, want_u=True, precise=True)
+        warnings = list(step["warnings"])
+        if res.cost >= horizon:
+            warnings.append("no candidate met every constraint: the tuned controller is the least infeasible one "
+                            "(see the virtual_* metrics)")
+            log.warning("%s", warnings[-1])
         elapsed = time.perf_counter() - t0
         metrics = {"virtual_overshoot_pct": float(best["overshoot_pct"][0]),
                    "virtual_settling_time_s": float(best["settling_time_s"][0]),
@@ -633,7 +803,7 @@ class VTiger(Method):
                             tune_time_s=elapsed, metrics=metrics,
                             extras={"virtual_y": best["y"][0, pad:] + step["rest"][1],
                                     "virtual_u": best["u"][0, pad:] + step["rest"][0],
-                                    "warnings": step["warnings"], "message": res.message})
+                                    "warnings": warnings, "message": res.message})
 
 
 def _zeros_inside(nums: np.ndarray, radius: float) -> np.ndarray:
