@@ -297,3 +297,49 @@ def test_true_output_is_the_measurement_without_its_noise():
 def test_vtiger_noise_options_bad_input(run, capsys, overrides, match):
     doc, _ = run("plant=g1", "method=vtiger", "data.duration=20", "optimiser.iters=2", *overrides, expect_fail=True)
     assert match in doc["error"], doc["error"]
+
+def test_nyquist_count_tells_stable_loops_of_an_unstable_plant():
+    """G unstable (one pole at s = 1): the encirclements of -1 by G(jw)K(jw) from the data decide
+    closed-loop stability exactly as the true closed-loop poles do."""
+    from methods.vtiger import VTiger
+
+    plant = LinearPlant([2.0], [0.5, 0.5, -1.0], sample_time=TS)  # 2 / ((s - 1)(0.5 s + 1))
+    theta0 = np.array([2.0, 1.0, 0.3])
+    d = closed_loop(plant, pid(TS).tf(theta0), np.ones(3000))
+    exp = Experiment(ts=TS, t=np.arange(3000) * TS, r=np.ones(3000), u=d.u, y=d.y)
+    pop = theta0 * np.random.default_rng(0).uniform(0, 3, (200, 3))
+    ev = VTiger(open_loop_unstable_poles=1).evaluate(exp, pid(TS), pop, precise=True)
+    true = np.array([np.abs(closed_loop_poles(plant.model, pid(TS).tf(t))).max() < 1 for t in pop])
+    assert 0.05 < 1 - true.mean() < 0.95  # both kinds are there
+    np.testing.assert_array_equal(ev["ok"], true)
+
+
+def test_optimiser_path_gives_the_precise_figures_and_skips_loops_without_margins():
+    """The search's block-wise single-precision figures are the double-precision ones, and
+    candidates failing the margins get no time response (NaN) and rank below all that pass."""
+    from methods.vtiger import VTiger
+
+    vt = VTiger()
+    pop = ZN * np.random.default_rng(1).uniform(0.0, 2.0, (40, 3))
+    step = vt.step_data(_exp)
+    fast = vt.evaluate(_exp, pid(TS), pop, step)
+    slow = vt.evaluate(_exp, pid(TS), pop, step, precise=True)
+    timed = fast["timed"]
+    assert 0 < timed.sum() < timed.size
+    np.testing.assert_array_equal(timed, (slow["gain_margin_db"] >= 3) & (slow["phase_margin_deg"] >= 20) & slow["a4"])
+    valid = timed & (slow["wrap"] <= 1)  # (a loop still creeping at the end crosses its band anywhere)
+    assert valid.sum() >= 5
+    # (one sample; a late crossing of the band by a slowly creeping tail moves with float32 rounding)
+    np.testing.assert_allclose(fast["settling_time_s"][valid], slow["settling_time_s"][valid], rtol=3e-3, atol=0.011)
+    # (float32 loses ~1e-3 of the step near a lightly damped closed-loop resonance, where r1 is
+    # a small difference of large terms; the 3 % limit is decided to within 0.05 %)
+    np.testing.assert_allclose(fast["overshoot_pct"][valid], slow["overshoot_pct"][valid], atol=0.05)
+    # the wrap-around decision is the same (float32 resolves the residual at the end of the period
+    # to ~2e-4 of the step, a fifth of the tolerance: candidates near the limit may go either way)
+    clear = timed & (np.abs(np.log(np.maximum(slow["wrap"], 1e-9))) > np.log(1.5))
+    np.testing.assert_array_equal((fast["wrap"] > 1)[clear], (slow["wrap"] > 1)[clear])
+    assert np.all(np.isnan(fast["overshoot_pct"][~timed]))
+    cost = vt.batch_cost(_exp, pid(TS), step)(pop)
+    settles = timed & (fast["wrap"] <= 1)
+    assert cost[~timed].min() > cost[settles].max()  # (loops that wrap around rank lower still)
+    assert cost[~timed].max() < cost[timed & ~settles].min()
