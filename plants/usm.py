@@ -152,11 +152,15 @@ class UltrasonicMotor(Plant):
 
     def loaded(self, t: float) -> bool:
         if self.load_schedule:
-            return any(on <= t < off for on, off in self.load_schedule)
+            for on, off in self.load_schedule:  # (a plain loop: this runs every sample)
+                if on <= t < off:
+                    return True
+            return False
         return self.load
 
     def output(self) -> float:
-        y = self.true_output()
+        # (true_output() inlined: this runs every sample)
+        y = self._theta if self._coupling is None else self._coupling.output
         if self.encoder_noise_std:
             y += self.encoder_noise_std * self._rng.standard_normal()
         if self.encoder_resolution:
