@@ -65,9 +65,14 @@ class Experiment:
         return replace(self, **changes)
 
     def to_frame(self):
-        """The data as a pandas DataFrame with columns t, r, u, y (and y_iv)."""
+        """The data as a pandas DataFrame with columns t, r, u, y (and y_iv); a repeated experiment
+        as its runs one after another with a ``run`` column (the form ``plant=recorded`` reads)."""
         import pandas as pd
 
+        if self.u_runs is not None and self.y_runs is not None:
+            runs = self.u_runs.shape[0]
+            return pd.DataFrame({"t": np.tile(self.t, runs), "r": np.tile(self.r, runs), "u": self.u_runs.ravel(),
+                                 "y": self.y_runs.ravel(), "run": np.repeat(np.arange(runs), self.n)})
         cols = {"t": self.t, "r": self.r, "u": self.u, "y": self.y}
         if self.y_iv is not None:
             cols["y_iv"] = self.y_iv

@@ -167,7 +167,7 @@ def execute(cfg: DictConfig, out_dir: Path, launch_dir: Path, progress=None) -> 
     vseed = (getattr(plant, "seed", seed) or 0) + VALIDATION_SEED_OFFSET
     val = validate(plant, exp, result, m, reference=reference, seed=vseed, data=data,
                    warmup_s=float(cfg.acquire.get("warmup_s", 0.0) or 0.0),
-                   repeats=int(cfg.validate.get("repeats", 1) or 1) if "validate" in cfg else 1)
+                   repeats=int(cfg.validate.get("repeats", 1) or 1) if "validate" in cfg else 1, method=comps.method)
     val.metrics["validate_time_s"] = time.perf_counter() - t0
     val.metrics["acquire_time_s"] = state["acquire_time_s"]
     val.metrics["total_time_s"] = time.perf_counter() - t_start
@@ -323,8 +323,11 @@ def write_outputs(out_dir: Path, state: Mapping[str, Any], doc: Mapping[str, Any
         exp = state.get("raw")
         if exp is not None:
             files.append(record.write_csv(out_dir / "experiment.csv", exp.to_frame()))
-            files.append(record.plot_experiment(out_dir / "experiment.png", exp.t, exp.r, exp.u, exp.y,
-                                                f"initial experiment: {exp.meta.get('plant')}"))
+            runs = exp.y_runs is not None and exp.u_runs is not None
+            u0, y0 = (exp.u_runs.mean(axis=0), exp.y_runs.mean(axis=0)) if runs else (exp.u, exp.y)
+            files.append(record.plot_experiment(out_dir / "experiment.png", exp.t, exp.r, u0, y0,
+                                                f"initial experiment: {exp.meta.get('plant')}"
+                                                + (f" (average of {exp.y_runs.shape[0]} runs)" if runs else "")))
         result = state.get("result")
         if result is not None and not error:
             files.append(record.write_json(out_dir / "controller.json", result.to_dict()))

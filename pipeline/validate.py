@@ -142,18 +142,39 @@ def initial_metrics(exp: Experiment, m: DiscreteTF | None) -> dict[str, float]:
     return out
 
 
-def predict_from_data(exp: Experiment, result: TuningResult, m: DiscreteTF | None) -> dict[str, float]:
+def step_index(r: np.ndarray) -> int | None:
+    """The sample where a step-like reference (constant, then one change that settles: a step or
+    a filtered step; or non-zero from the first sample, a step from rest at zero) leaves its rest;
+    None for any other reference."""
+    from methods.vtiger import steady_state_problems
+
+    r = np.asarray(r, dtype=float)
+    changes = np.flatnonzero(np.abs(np.diff(r)) > 1e-12 * max(1.0, np.abs(r).max()))
+    if changes.size == 0:
+        return 0 if np.any(r) else None  # a step at the first sample, from rest at zero
+    if steady_state_problems(r, "r"):
+        return None
+    return int(changes[0] + 1)
+
+
+def predict_from_data(exp: Experiment, result: TuningResult, m: DiscreteTF | None,
+                      method=None) -> dict[str, float]:
     """V-Tiger's virtual response of the tuned controller from step data, as ``predicted_*`` figures.
 
-    Only for a step reference (one change of r) and a controller without a compensator.
+    Only for a step-like reference (at rest, then one change that settles: a step, or a filtered
+    step) and a controller without a compensator. A repeated experiment is averaged first. When
+    ``method`` is V-Tiger, its data options (``steady_window_s``, ``max_frf_error``, ``hold``) are used.
     """
+    import copy
+
     from methods.vtiger import VTiger
 
-    r = exp.r
-    changes = np.flatnonzero(np.abs(np.diff(r)) > 1e-12 * max(1.0, np.abs(r).max()))
-    if changes.size > 1 or result.extras.get("compensator") is not None:
-        return {}
-    vt = VTiger(rest_tolerance=np.inf)
+    if step_index(exp.r) is None or result.extras.get("compensator") is not None:
+        return {}  # not a settling step: the periodic extension does not apply
+    if exp.y_runs is not None and exp.u_runs is not None:
+        exp = exp.with_(u=exp.u_runs.mean(axis=0), y=exp.y_runs.mean(axis=0))
+    vt = copy.copy(method) if isinstance(method, VTiger) else VTiger()
+    vt.rest_tolerance = np.inf
     try:
         step = vt.step_data(exp)
         ev = vt.evaluate(exp, result.controller, result.controller_theta, step, want_u=True, precise=True)
@@ -174,7 +195,7 @@ def predict_from_data(exp: Experiment, result: TuningResult, m: DiscreteTF | Non
 def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF | None,
              reference: np.ndarray | None = None, seed: int | None = None,
              is_step: bool | None = None, step_start: float | None = None, data: Experiment | None = None,
-             warmup_s: float = 0.0, repeats: int = 1) -> Validation:
+             warmup_s: float = 0.0, repeats: int = 1, method=None) -> Validation:
     """Run the tuned loop on ``plant`` and compute its metrics.
 
     Parameters
@@ -189,13 +210,16 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         The loop runs this long at r(0) before the validation run is recorded (as acquire did).
     repeats : int
         Average this many validation runs with independent noise (time-synchronous, like the data).
+    method : Method, optional
+        The tuning method (its data options shape the virtual prediction on recorded data).
     """
     metrics = initial_metrics(exp, m)
-    if exp.meta.get("is_step") and exp.meta.get("loop") == "closed":
-        # the initial controller's own step figures (from the averaged data when the runs were repeated)
-        src = data if data is not None and data.meta.get("averaged_runs") else exp
-        start = exp.meta.get("step_start", 0.0)
-        metrics.update(judged_step_metrics(exp.t, src.y, exp.y_true, start, prefix="initial_"))
+    recorded_step = step_index(exp.r) if exp.meta.get("recorded") else None
+    if (exp.meta.get("is_step") or recorded_step is not None) and exp.meta.get("loop") == "closed":
+        # the initial controller's own step figures (from the average when the runs were repeated)
+        y0 = exp.y if exp.y_runs is None else exp.y_runs.mean(axis=0)
+        start = exp.meta.get("step_start", 0.0) if recorded_step is None else float(exp.t[recorded_step])
+        metrics.update(judged_step_metrics(exp.t, y0, exp.y_true, start, prefix="initial_"))
     metrics["tune_time_s"] = float(result.tune_time_s)
     metrics.update(result.metrics)
     notes: list[str] = []
@@ -203,7 +227,7 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
     notes.extend(result.extras.get("warnings", []))
     if not plant.simulated:
         notes.append("recorded data without a simulator: no closed-loop validation run")
-        predicted = predict_from_data(exp, result, m)
+        predicted = predict_from_data(exp, result, m, method)
         if predicted:
             metrics.update(predicted)
             notes.append("predicted_* figures are the virtual closed-loop response of the tuned controller "

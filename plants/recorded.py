@@ -3,6 +3,10 @@
 The file is a CSV with a header and columns ``t, r, u, y`` (seconds, reference, plant input,
 measured output), one row per sample at a constant sampling time, and optionally ``y_iv``: the
 output of a second experiment with the same input and independent noise, used as instrument.
+A repeated experiment (the V-Tiger paper's DC motor: 50 runs for time-synchronous averaging) has
+a ``run`` column: the runs one after another, each with the same time column and reference. The
+pipeline writes its own repeated experiments in this form (``experiment.csv``), so a simulated
+data set can be tuned again as recorded data.
 There is no simulator behind it, so the validate stage reports only what the data can predict.
 """
 
@@ -75,7 +79,7 @@ class RecordedPlant(Plant):
             raise DataError(key, f"missing column(s) {', '.join(missing)}; found {', '.join(df.columns) or 'none'}")
         if len(df) < 2:
             raise DataError(key, f"needs at least 2 samples, has {len(df)}")
-        cols = [c for c in (*REQUIRED, "y_iv") if c in df.columns]
+        cols = [c for c in (*REQUIRED, "y_iv", "run") if c in df.columns]
         arrays = {}
         for c in cols:
             values = pd.to_numeric(df[c], errors="coerce")
@@ -93,12 +97,47 @@ class RecordedPlant(Plant):
             bad = np.flatnonzero(~np.isfinite(v))
             if bad.size:
                 raise DataError(key, f"column {c} row {bad[0] + 2}: {v[bad[0]]} (NaN or inf in data)")
+        meta = {"plant": self.name, "loop": self.loop, "source": key, "recorded": True}
+        if "run" in arrays:
+            return self._repeated(arrays, key, meta)
         t = arrays["t"]
-        dt = np.diff(t)
-        if np.any(dt <= 0):
-            raise DataError(key, f"time column t must increase; row {int(np.flatnonzero(dt <= 0)[0]) + 3} does not")
-        ts = float(np.median(dt))
-        if np.max(np.abs(dt - ts)) > 1e-6 * max(ts, 1e-12) + 1e-9:
-            raise DataError(key, f"time column t is not uniformly sampled (steps from {dt.min():g} to {dt.max():g} s)")
+        ts = _sample_time(t, key)
         return Experiment(ts=ts, t=t - t[0], r=arrays["r"], u=arrays["u"], y=arrays["y"], y_iv=arrays.get("y_iv"),
-                          meta={"plant": self.name, "loop": self.loop, "source": key, "recorded": True})
+                          meta=meta)
+
+    @staticmethod
+    def _repeated(arrays: dict[str, np.ndarray], key: str, meta: dict) -> Experiment:
+        """The runs of a repeated experiment (rows grouped by ``run``, in file order)."""
+        run = arrays["run"]
+        ids, first = np.unique(run, return_index=True)
+        ids = ids[np.argsort(first)]
+        rows = [np.flatnonzero(run == i) for i in ids]
+        if any(np.any(np.diff(r) != 1) for r in rows):
+            raise DataError(key, "the rows of each run must be consecutive (column run)")
+        sizes = {len(r) for r in rows}
+        if len(sizes) > 1:
+            raise DataError(key, f"runs of different lengths ({min(sizes)} to {max(sizes)} samples): "
+                                 "time-synchronous runs need the same number of samples")
+        t0, r0 = arrays["t"][rows[0]], arrays["r"][rows[0]]
+        for i, idx in zip(ids[1:], rows[1:]):
+            if not np.allclose(arrays["t"][idx] - arrays["t"][idx[0]], t0 - t0[0], rtol=0, atol=1e-9 + 1e-6 * abs(t0[-1])):
+                raise DataError(key, f"run {i:g} has a different time column from run {ids[0]:g}")
+            if not np.allclose(arrays["r"][idx], r0, rtol=1e-9, atol=1e-12):
+                raise DataError(key, f"run {i:g} has a different reference from run {ids[0]:g}")
+        ts = _sample_time(t0, key)
+        u_runs = np.array([arrays["u"][idx] for idx in rows])
+        y_runs = np.array([arrays["y"][idx] for idx in rows])
+        meta = dict(meta, repeats=len(rows))
+        return Experiment(ts=ts, t=t0 - t0[0], r=r0, u=u_runs[0], y=y_runs[0], meta=meta, u_runs=u_runs,
+                          y_runs=y_runs)
+
+
+def _sample_time(t: np.ndarray, key: str) -> float:
+    """The constant sampling time of the time column ``t`` (errors name the file)."""
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        raise DataError(key, f"time column t must increase; row {int(np.flatnonzero(dt <= 0)[0]) + 3} does not")
+    ts = float(np.median(dt))
+    if np.max(np.abs(dt - ts)) > 1e-6 * max(ts, 1e-12) + 1e-9:
+        raise DataError(key, f"time column t is not uniformly sampled (steps from {dt.min():g} to {dt.max():g} s)")
+    return ts

@@ -73,6 +73,11 @@ CSV_CASES = {
     "mismatched lengths": ("t,r,u,y\n0,1,1,0\n0.1,1,1,0.1\n0.2,1,1\n0.3,1,1\n", "mismatched column lengths (t=4, r=4, u=4, y=2)"),
     "text in data": ("t,r,u,y\n0,1,1,0\n0.1,1,one,0.1\n", "column u row 3: not a number ('one')"),
     "non-uniform time": ("t,r,u,y\n0,1,1,0\n0.1,1,1,0.1\n0.3,1,1,0.2\n", "not uniformly sampled"),
+    "runs of different lengths": ("t,r,u,y,run\n0,1,1,0,0\n0.1,1,1,0.1,0\n0,1,1,0,1\n", "runs of different lengths"),
+    "runs with different references": ("t,r,u,y,run\n0,1,1,0,0\n0.1,1,1,0.1,0\n0,1,1,0,1\n0.1,2,1,0.1,1\n",
+                                       "run 1 has a different reference from run 0"),
+    "runs interleaved": ("t,r,u,y,run\n0,1,1,0,0\n0,1,1,0,1\n0.1,1,1,0.1,0\n0.1,1,1,0.1,1\n",
+                         "the rows of each run must be consecutive"),
 }
 
 

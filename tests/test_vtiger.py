@@ -202,6 +202,13 @@ def test_dc_motor_preset_beats_zn_with_the_noise_on(run):
     assert "measured_settling_time_s" in m and "initial_measured_overshoot_pct" in m
     cols = open(out / "validation.csv").readline().strip().split(",")
     assert {"y_true", "y_virtual"} <= set(cols)
+    # the 50 runs are written as recorded data (a run column), and tuning them again as recorded
+    # data gives the same controller, with the virtual prediction in place of a validation run
+    rec, _ = run("experiment=vtiger_dc_motor", "plant=recorded", f"plant.path={out / 'experiment.csv'}", "method=vtiger")
+    assert rec["status"] == "ok", rec["error"]
+    assert rec["params"] == doc["params"]
+    assert rec["metrics"]["predicted_settling_time_s"] == pytest.approx(m["virtual_settling_time_s"], abs=1e-9)
+    assert rec["metrics"]["initial_overshoot_pct"] == pytest.approx(m["initial_measured_overshoot_pct"], rel=1e-9)
 
 
 def test_dc_motor_without_noise_is_exact(run):
