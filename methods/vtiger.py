@@ -49,10 +49,10 @@ def _rfft(x, axis=-1):
     return fft.rfft(x, axis=axis, workers=-1)
 
 
-def _irfft(x, n, axis=-1, workers=-1):
+def _irfft(x, n, axis=-1):
     from scipy import fft
 
-    return fft.irfft(x, n=n, axis=axis, workers=workers)
+    return fft.irfft(x, n=n, axis=axis, workers=-1)
 
 
 # -- data ---------------------------------------------------------------------------------------
@@ -270,19 +270,19 @@ class VirtualLoop:
         levels = levels or {}
         u0, y0, r = extend(u00, hold, levels.get("u")), extend(y00, hold, levels.get("y")), extend(r00, hold)
         self.n = n = u0.size
-        self.U0, self.Y0, self.R = _rfft(u0), _rfft(y0), _rfft(r)
+        U0, Y0, R = _rfft(u0), _rfft(y0), _rfft(r)
         # The extension is anti-periodic about its mean, so only DC and the odd bins carry anything:
         # every product below is formed on those bins alone.
         width = max(controller.numerator_matrix.shape[1], controller.denominator.size)
         self.sel = np.concatenate([[0], np.arange(1, n // 2 + 1, 2)])
-        self.zp = _powers(width, n)[:, self.sel]
+        zp = _powers(width, n)[:, self.sel]
         # single precision (the optimiser's default) for the per-candidate products and transforms:
         # its figures are decided at the 1e-3 level (2 % band, rest tolerance), far above float32's
         # 1e-7; the reported figures of the tuned controller are recomputed in double precision
         self.cdtype, self.rdtype = (np.complex64, np.float32) if single else (np.complex128, np.float64)
-        self.zp = self.zp.astype(self.cdtype)
-        self.U0s, self.Y0s, self.Rs = (x[self.sel].astype(self.cdtype) for x in (self.U0, self.Y0, self.R))
-        self.den = controller.denominator.astype(self.rdtype) @ self.zp[: controller.denominator.size]
+        zp = zp.astype(self.cdtype)
+        self.U0s, self.Y0s, self.Rs = (x[self.sel].astype(self.cdtype) for x in (U0, Y0, R))
+        self.den = controller.denominator.astype(self.rdtype) @ zp[: controller.denominator.size]
         mag = np.abs(self.U0s)
         excited = mag > 1e-9 * mag.max()
         excited[0] = False  # DC: the controller's integrator makes K infinite there
@@ -314,22 +314,16 @@ class VirtualLoop:
         # than complex ones (complex division in particular).
         planes = lambda z: (np.ascontiguousarray(z.real, dtype=self.rdtype),  # noqa: E731
                             np.ascontiguousarray(z.imag, dtype=self.rdtype))
-        self.zr, self.zi = planes(self.zp)
+        self.zr, self.zi = planes(zp)
         self.y0_ri = planes(self.Y0s)
         self.du0_ri = planes(self.den * self.U0s)
         # (with the inverse DFT's 1/n folded in)
         self.ry0_ri, self.ru0_ri = planes(self.Rs * self.Y0s / n), planes(self.Rs * self.U0s / n)
 
-    #: Candidates processed together: a block's working set (a dozen planes of a few thousand bins
-    #: and its spectrum) stays in the CPU cache, which makes the arithmetic about twice as fast as
-    #: on the whole population at once.
+    #: Candidates processed together: a block's working set (eight planes of a few thousand bins
+    #: and its half-period responses) stays in the CPU cache, which makes the arithmetic about
+    #: twice as fast as on the whole population at once.
     block = 8
-
-    def numerators(self, theta: np.ndarray) -> np.ndarray:
-        """B(e^{jω}) of every candidate at DC and the odd bins (complex, (P, S))."""
-        nums = self.controller.numerators(np.atleast_2d(theta)).astype(self.rdtype)
-        w = nums.shape[1]
-        return nums @ self.zr[:w] + 1j * (nums @ self.zi[:w])
 
     def loop(self, theta: np.ndarray, full: bool = False) -> np.ndarray:
         """The loop L(jω) = G(jω)K(jω) of every candidate at the margin grid's bins (``full``: at
@@ -379,8 +373,6 @@ class VirtualLoop:
         mirror, x(k + 2M) = 2X₀/n − x(k)), at about half the cost of the full inverse real FFT.
         Bins where r₁ = 0 (q = 0) contribute nothing (section 2.1).
         """
-        from scipy import fft
-
         fr, fi = factor  # scaled by 1/n at construction (the inverse DFT's normalisation)
         zr, zi = work
         m = self.n // 4
@@ -393,6 +385,7 @@ class VirtualLoop:
         return x, 2 * dc - x[:, -1]
 
     def _half_period(self, gr, gi, fr, fi, zr, zi, m):
+        """(x over the half period, the DC term) for Z = (gr + j gi)(fr + j fi), see :meth:`_transform`."""
         from scipy import fft
 
         np.multiply(gr, fr, out=zr)  # Z = (1/r₁)·factor

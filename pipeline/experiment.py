@@ -60,6 +60,12 @@ class Experiment:
     def n(self) -> int:
         return int(self.t.size)
 
+    def average(self) -> tuple[np.ndarray, np.ndarray]:
+        """(u, y) averaged over the runs of a repeated experiment (time-synchronous); u, y otherwise."""
+        if self.u_runs is None or self.y_runs is None:
+            return self.u, self.y
+        return self.u_runs.mean(axis=0), self.y_runs.mean(axis=0)
+
     def with_(self, **changes: Any) -> "Experiment":
         """A copy with some fields replaced."""
         return replace(self, **changes)

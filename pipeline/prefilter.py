@@ -51,7 +51,8 @@ def average_repeats(exp: Experiment) -> Experiment:
     if exp.u_runs is None or exp.y_runs is None:
         raise ConfigError("", "average_repeats needs a repeated experiment (acquire.repeats > 1)")
     meta = dict(exp.meta, averaged_runs=int(exp.y_runs.shape[0]))
-    return exp.with_(u=exp.u_runs.mean(axis=0), y=exp.y_runs.mean(axis=0), meta=meta)
+    u, y = exp.average()
+    return exp.with_(u=u, y=y, meta=meta)
 
 
 STEPS: dict[str, Step] = {"remove_offset": remove_offset, "lowpass": lowpass, "average_repeats": average_repeats}

@@ -323,11 +323,10 @@ def write_outputs(out_dir: Path, state: Mapping[str, Any], doc: Mapping[str, Any
         exp = state.get("raw")
         if exp is not None:
             files.append(record.write_csv(out_dir / "experiment.csv", exp.to_frame()))
-            runs = exp.y_runs is not None and exp.u_runs is not None
-            u0, y0 = (exp.u_runs.mean(axis=0), exp.y_runs.mean(axis=0)) if runs else (exp.u, exp.y)
+            u0, y0 = exp.average()  # the initial data as the method saw it
+            runs = "" if exp.y_runs is None else f" (average of {exp.y_runs.shape[0]} runs)"
             files.append(record.plot_experiment(out_dir / "experiment.png", exp.t, exp.r, u0, y0,
-                                                f"initial experiment: {exp.meta.get('plant')}"
-                                                + (f" (average of {exp.y_runs.shape[0]} runs)" if runs else "")))
+                                                f"initial experiment: {exp.meta.get('plant')}{runs}"))
         result = state.get("result")
         if result is not None and not error:
             files.append(record.write_json(out_dir / "controller.json", result.to_dict()))
@@ -344,8 +343,7 @@ def write_outputs(out_dir: Path, state: Mapping[str, Any], doc: Mapping[str, Any
                     files.append(conv)
         val = state.get("validation")
         if val is not None and val.loop is not None and not error:
-            # the initial data as the method saw it: the average of the runs of a repeated experiment
-            y0, u0 = (exp.y, exp.u) if exp.y_runs is None else (exp.y_runs.mean(axis=0), exp.u_runs.mean(axis=0))
+            u0, y0 = exp.average()
             cols = {"t": exp.t, "r": val.loop.r, "u": val.loop.u, "y": val.loop.y}
             noisy = val.loop.y_true is not None and np.any(val.loop.y_true != val.loop.y)
             if noisy:

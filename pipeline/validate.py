@@ -171,8 +171,8 @@ def predict_from_data(exp: Experiment, result: TuningResult, m: DiscreteTF | Non
 
     if step_index(exp.r) is None or result.extras.get("compensator") is not None:
         return {}  # not a settling step: the periodic extension does not apply
-    if exp.y_runs is not None and exp.u_runs is not None:
-        exp = exp.with_(u=exp.u_runs.mean(axis=0), y=exp.y_runs.mean(axis=0))
+    u, y = exp.average()
+    exp = exp.with_(u=u, y=y)
     vt = copy.copy(method) if isinstance(method, VTiger) else VTiger()
     vt.rest_tolerance = np.inf
     try:
@@ -217,7 +217,7 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
     recorded_step = step_index(exp.r) if exp.meta.get("recorded") else None
     if (exp.meta.get("is_step") or recorded_step is not None) and exp.meta.get("loop") == "closed":
         # the initial controller's own step figures (from the average when the runs were repeated)
-        y0 = exp.y if exp.y_runs is None else exp.y_runs.mean(axis=0)
+        y0 = exp.average()[1]
         start = exp.meta.get("step_start", 0.0) if recorded_step is None else float(exp.t[recorded_step])
         metrics.update(judged_step_metrics(exp.t, y0, exp.y_true, start, prefix="initial_"))
     metrics["tune_time_s"] = float(result.tune_time_s)
@@ -254,7 +254,7 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         start = exp.meta.get("step_start", 0.0) if step_start is None else step_start
         metrics.update(judged_step_metrics(exp.t, data.y, data.y_true, start))
     metrics.update(effort(data.u))
-    virtual = result.extras.get("virtual_y")
+    virtual, y_virtual = result.extras.get("virtual_y"), None
     if virtual is not None and reference is None:
         # the method's prediction of this very loop from the one-shot data (V-Tiger)
         offset = float(((pref.meta if pref is not None else {}).get("operating_point") or {}).get("y", 0.0))
@@ -272,5 +272,4 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
         if not getattr(plant, "is_linear", True):
             notes.append("margins and stability are those of the plant's linear part "
                          "(saturation/quantisation/dead zone excluded)")
-    return Validation(metrics=metrics, loop=data, y_model=yd, notes=notes,
-                      y_virtual=y_virtual if virtual is not None and reference is None else None)
+    return Validation(metrics=metrics, loop=data, y_model=yd, notes=notes, y_virtual=y_virtual)
