@@ -84,8 +84,15 @@ def ordered_columns(cols: Sequence[str]) -> list[str]:
     return head + tail + params
 
 
-def table(df: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
-    """Group runs by choice tags; mean of every metric and tuned parameter, and the run count."""
+#: Statistics a report can give per group of runs (``--stat``).
+STATS = ("mean", "median", "std", "min", "max")
+
+
+def table(df: pd.DataFrame, by: Sequence[str] | None = None, stat: str = "mean") -> pd.DataFrame:
+    """Group runs by choice tags; ``stat`` (mean, median, std, min or max) of every metric and tuned
+    parameter over each group, and the run count. The spread of a seed sweep is ``stat="std"``."""
+    if stat not in STATS:
+        raise SystemExit(f"error: --stat: unknown statistic {stat!r}; choose {', '.join(STATS)}")
     if df.empty:
         return pd.DataFrame()
     choice_cols = [c for c in df.columns if c.startswith("tags.choice.")]
@@ -102,12 +109,12 @@ def table(df: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
     values = values.dropna(axis=1, how="all")
     values = values[ordered_columns(values.columns)]
     if not keys:
-        out = values.mean().to_frame().T
+        out = values.agg(stat).to_frame().T
         out.insert(0, "runs", len(df))
         return out
     names = [k.split(".", 2)[-1] if k.startswith("tags.choice.") else k[len("params."):] for k in keys]
     grouped = pd.concat([df[keys].fillna("-").set_axis(names, axis=1), values], axis=1)
-    out = grouped.groupby(names, sort=True).mean(numeric_only=True)
+    out = grouped.groupby(names, sort=True).agg(stat)
     out.insert(0, "runs", grouped.groupby(names, sort=True).size())
     return out.reset_index()
 
@@ -137,6 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--experiment", default=DEFAULT_EXPERIMENT)
     ap.add_argument("--sweep", help="parent run id of a sweep, or 'latest'")
     ap.add_argument("--by", nargs="*", help="choice groups to group by (default: those that vary)")
+    ap.add_argument("--stat", default="mean", choices=STATS, help="statistic per group of runs (default: mean)")
     ap.add_argument("--all", action="store_true", help="include failed and running runs")
     ap.add_argument("--csv", type=Path, help="write the table to this CSV file")
     args = ap.parse_args(argv)
@@ -148,7 +156,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise SystemExit(f"error: unknown layout {args.layout!r}; choose runs or {', '.join(LAYOUTS)}")
         tables = LAYOUTS[args.layout](df)
     else:
-        tables = (table(df, args.by),)
+        tables = (table(df, args.by, args.stat),)
     for i, out in enumerate(tables):
         if args.csv:
             path = args.csv if i == 0 else args.csv.with_name(f"{args.csv.stem}_{i + 1}{args.csv.suffix}")

@@ -152,6 +152,13 @@ def test_report_table_from_mlflow(run):
     assert {"J", "J0", "param.KP", "runs"} <= set(t.columns)
     md = to_markdown(t)
     assert md.splitlines()[0].startswith("| plant | method | runs | J |")
+    # a statistic over a group (both runs share the method), against pandas directly
+    j = df["metrics.J"].astype(float)
+    assert table(df, by=["method"], stat="median")["J"].iloc[0] == pytest.approx(j.median())
+    assert table(df, by=["method"], stat="std")["J"].iloc[0] == pytest.approx(j.std())
+    assert table(df, by=["method"], stat="max")["runs"].iloc[0] == 2
+    with pytest.raises(SystemExit, match="--stat: unknown statistic 'mode'"):
+        table(df, stat="mode")
 
 
 def test_cli_sweep_joblib_logs_every_job_nested(tmp_path):
