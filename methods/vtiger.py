@@ -265,8 +265,10 @@ class VirtualLoop:
 
     def __init__(self, u00: np.ndarray, y00: np.ndarray, r00: np.ndarray, controller: LinearController,
                  ts: float, hold: int = 0, single: bool = True, levels: Mapping[str, tuple[float, float]] | None = None,
-                 frf_error: np.ndarray | None = None, max_frf_error: float | None = None):
+                 frf_error: np.ndarray | None = None, max_frf_error: float | None = None, rest_window: int = 1):
         self.controller, self.ts, self.n_seg = controller, ts, u00.size
+        # samples at the end of the period averaged for the residual (wrap-around check); 1: the last
+        self.rest_window = max(1, int(rest_window))
         levels = levels or {}
         u0, y0, r = extend(u00, hold, levels.get("u")), extend(y00, hold, levels.get("y")), extend(r00, hold)
         self.n = n = u0.size
@@ -365,7 +367,8 @@ class VirtualLoop:
 
     def _transform(self, gr: np.ndarray, gi: np.ndarray, factor: tuple[np.ndarray, np.ndarray],
                    work: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """The first half period of the inverse DFT of (1/r₁)·factor, and the period's last sample.
+        """The first half period of the inverse DFT of (1/r₁)·factor, and the period's last sample
+        (the mean of its last ``rest_window`` samples).
 
         The spectrum lives on DC and the odd bins m = 2l + 1 of a period n = 4M, so with
         Z_l = X_{2l+1}, x(k) = X₀/n + (2/n)·Σ_l [Re Z_l cos(π(2l+1)k/2M) − Im Z_l sin(π(2l+1)k/2M)]:
@@ -382,7 +385,9 @@ class VirtualLoop:
                 for g in (gr, gi):
                     g[~np.isfinite(g)] = 0.0
                 x, dc = self._half_period(gr, gi, fr, fi, zr, zi, m)
-        return x, 2 * dc - x[:, -1]
+        # the period's end is the mirror of the half period's end: x(k + 2M) = 2X₀/n − x(k)
+        end = x[:, -1] if self.rest_window == 1 else x[:, -self.rest_window:].mean(axis=1)
+        return x, 2 * dc - end
 
     def _half_period(self, gr, gi, fr, fi, zr, zi, m):
         """(x over the half period, the DC term) for Z = (gr + j gi)(fr + j fi), see :meth:`_transform`."""
@@ -559,7 +564,9 @@ class VTiger(Method):
     steady_window_s : float, optional
         Noisy data: anchor the periodic extension on the mean of the last ``steady_window_s``
         seconds (which must be steady, A6) and on the mean of the rest before the step, instead
-        of eq (3)'s single samples x₀₀(N/2) and x₀₀(1). None: eq (3) as printed.
+        of eq (3)'s single samples x₀₀(N/2) and x₀₀(1). None: eq (3) as printed. The wrap-around
+        check then averages as many samples at the end of the period (a virtual response carries
+        the data's noise, and one sample of it would decide ``rest_tolerance``).
     max_frf_error : float, optional
         Repeated experiments: judge the margins only on the band where the relative standard error
         of G(jω) = y₀/u₀, estimated from the runs (:func:`frf_relative_error`), stays below this.
@@ -626,7 +633,7 @@ class VTiger(Method):
             # the rest before the step: its mean (its first sample on noise-free data)
             pad, rest = 0, (float(np.mean(u_data[:k_step])), float(np.mean(y_data[:k_step])), float(r[0]))
         u00, y00, r00 = (np.concatenate([np.zeros(pad), x - x0]) for x, x0 in zip((u_data, y_data, r), rest))
-        levels = None
+        levels, window = None, 1
         if self.steady_window_s is not None:
             window = max(1, int(round(self.steady_window_s / data.ts)))
             if window > u00.size - max(k_step, pad):
@@ -654,7 +661,7 @@ class VTiger(Method):
             log.warning("%s", p)
         t = (np.arange(u00.size) - (pad if k_step == 0 else k_step)) * data.ts
         return {"u00": u00, "y00": y00, "r00": r00, "t": t, "pad": pad, "k_step": k_step,
-                "rest": rest, "levels": levels, "frf_error": frf_error, "warnings": problems}
+                "rest": rest, "levels": levels, "frf_error": frf_error, "rest_window": window, "warnings": problems}
 
     # criterion ------------------------------------------------------------------------------
     def evaluate(self, data, controller: LinearController, theta: np.ndarray, step: dict | None = None,
@@ -670,7 +677,7 @@ class VTiger(Method):
         if model is None or model.controller is not controller:
             model = step[key] = VirtualLoop(step["u00"], step["y00"], step["r00"], controller, data.ts, self.hold,
                                             single=not precise, levels=step["levels"], frf_error=step.get("frf_error"),
-                                            max_frf_error=self.max_frf_error)
+                                            max_frf_error=self.max_frf_error, rest_window=step["rest_window"])
         theta = np.atleast_2d(theta)
         p = theta.shape[0]
         start = max(step["k_step"], step["pad"])

@@ -248,7 +248,7 @@ def validate(plant: Plant, exp: Experiment, result: TuningResult, m: DiscreteTF 
     j, yd = tracking_cost(data.y, data.r, m)
     if j is not None:
         metrics["J"] = j
-    else:
+    elif m is not None:
         notes.append("the tuned closed loop diverged in simulation: J is not defined")
     if (exp.meta.get("is_step") if is_step is None else is_step):
         start = exp.meta.get("step_start", 0.0) if step_start is None else step_start

@@ -193,8 +193,9 @@ def test_dc_motor_preset_beats_zn_with_the_noise_on(run):
     doc, out = run("experiment=vtiger_dc_motor", "plant=dc_motor", "method=vtiger")
     assert doc["status"] == "ok", doc["error"]
     m = doc["metrics"]
-    assert m["overshoot_pct"] < m["initial_overshoot_pct"] and m["overshoot_pct"] <= 3.0
-    assert m["settling_time_s"] < 0.8 * m["initial_settling_time_s"]
+    assert m["feasible"] == 1.0
+    assert m["overshoot_pct"] < m["initial_overshoot_pct"] / 2 and m["overshoot_pct"] <= 3.0
+    assert m["settling_time_s"] < 0.6 * m["initial_settling_time_s"]
     assert m["gain_margin_db"] >= 3.0 and m["phase_margin_deg"] >= 20.0
     assert m["virtual_settling_time_s"] == pytest.approx(m["settling_time_s"], abs=0.03)
     assert m["virtual_error_max"] < 0.2  # rpm: the width of the 2 % band of the 10 rpm step
@@ -209,6 +210,17 @@ def test_dc_motor_preset_beats_zn_with_the_noise_on(run):
     assert rec["params"] == doc["params"]
     assert rec["metrics"]["predicted_settling_time_s"] == pytest.approx(m["virtual_settling_time_s"], abs=1e-9)
     assert rec["metrics"]["initial_overshoot_pct"] == pytest.approx(m["initial_measured_overshoot_pct"], rel=1e-9)
+
+
+def test_dc_motor_wrap_check_is_not_decided_by_the_noise(run):
+    """Seed 8 of the preset: judged on the last sample of the period (which carries the data's
+    noise), every good candidate was refused as wrapping around and no candidate was feasible;
+    averaged over the steady window, the check sees only a loop that has not settled."""
+    doc, _ = run("experiment=vtiger_dc_motor", "plant=dc_motor", "method=vtiger", "seed=8", "validate.repeats=10")
+    m = doc["metrics"]
+    assert m["feasible"] == 1.0 and m["virtual_overshoot_pct"] <= 3.0
+    assert m["settling_time_s"] < 0.6 * m["initial_settling_time_s"] and m["overshoot_pct"] <= 3.0
+    assert not any("no candidate met" in n for n in doc["notes"])
 
 
 def test_dc_motor_without_noise_is_exact(run):
