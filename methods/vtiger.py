@@ -142,6 +142,23 @@ def steady_state_problems(x: np.ndarray, name: str, fraction: float = 0.05, tol:
     return out
 
 
+def window_drift(x00: np.ndarray, window: int, name: str, tol: float = 0.005) -> list[str]:
+    """A problem if the last ``window`` samples of x₀₀ drift: the means of their two halves differ by
+    more than ``tol`` of x₀₀'s range and by more than four standard errors of the noise."""
+    seg = np.asarray(x00, dtype=float)[-window:]
+    half = seg.size // 2
+    if half < 2:
+        return []
+    a, b = seg[:half], seg[half:]
+    drift = abs(float(b.mean() - a.mean()))
+    noise = float(np.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size))
+    span = float(np.ptp(x00)) or 1.0
+    if drift > tol * span and drift > 4 * noise:
+        return [f"{name} drifts by {100 * drift / span:.1f} % of its range over the last {window} samples: "
+                "they are not steady, and the extension anchored on their mean is biased"]
+    return []
+
+
 def frf_relative_error(u_runs: np.ndarray, y_runs: np.ndarray, rest: int, window: int | None, pad: int,
                        hold: int = 0) -> np.ndarray:
     """Relative standard error of G(jω) = ȳ₀(jω)/ū₀(jω) from R repeated runs, at every rfft bin.
@@ -633,6 +650,7 @@ class VTiger(Method):
             # the rest before the step: its mean (its first sample on noise-free data)
             pad, rest = 0, (float(np.mean(u_data[:k_step])), float(np.mean(y_data[:k_step])), float(r[0]))
         u00, y00, r00 = (np.concatenate([np.zeros(pad), x - x0]) for x, x0 in zip((u_data, y_data, r), rest))
+        problems: list[str] = []
         levels, window = None, 1
         if self.steady_window_s is not None:
             window = max(1, int(round(self.steady_window_s / data.ts)))
@@ -640,6 +658,7 @@ class VTiger(Method):
                 raise ConfigError("method.steady_window_s", f"{self.steady_window_s} s is longer than the data "
                                                             "after the step")
             levels = {key: steady_levels(x, max(k_step, pad), window) for key, x in (("u", u00), ("y", y00))}
+            problems += [f"method.steady_window_s: {p}" for p in window_drift(y00, window, "y00")]
         frf_error = None
         runs = (getattr(data, "u_runs", None), getattr(data, "y_runs", None))
         if self.max_frf_error is not None and runs[0] is not None and runs[1] is not None and runs[0].shape[0] > 1:
@@ -648,7 +667,6 @@ class VTiger(Method):
         elif self.max_frf_error is not None:
             log.warning("method.max_frf_error needs repeated runs (acquire.repeats > 1) to estimate the error of G: "
                         "margins are judged on every excited bin")
-        problems = []
         for name, x in (("u00", u00), ("y00", y00)):
             span = float(np.ptp(x)) or 1.0
             pre = x[:k_step]

@@ -362,3 +362,15 @@ def test_optimiser_path_gives_the_precise_figures_and_skips_loops_without_margin
     settles = timed & (fast["wrap"] <= 1)
     assert cost[~timed].min() > cost[settles].max()  # (loops that wrap around rank lower still)
     assert cost[~timed].max() < cost[timed & ~settles].min()
+
+
+def test_window_drift_tells_a_creeping_tail_from_noise():
+    """steady_window_s must cover a steady stretch: a tail still creeping is reported, noise is not."""
+    from methods.vtiger import window_drift
+
+    t = np.arange(1000) * 0.01
+    rng = np.random.default_rng(0)
+    creeping = 1.0 - np.exp(-t / 3.0)
+    assert window_drift(creeping, 500, "y00") and "y00 drifts by" in window_drift(creeping, 500, "y00")[0]
+    settled = np.where(t < 1.0, t, 1.0) + 0.05 * rng.standard_normal(t.size)
+    assert window_drift(settled, 500, "y00") == []
