@@ -324,10 +324,8 @@ class VirtualLoop:
         self.g_over_den_all = self.Y0s[exc] / self.U0s[exc] / self.den[exc]
         cell = np.floor(np.log(np.maximum(self.sel[exc], 1)) / np.log1p(MARGIN_GRID_STEP))
         self.exc = exc = exc[np.unique(cell, return_index=True)[1]] if exc.size else exc
-        self.bins = self.sel[exc]
-        self.omega = self.bins * 2 * np.pi / (n * ts)
-        self.g = self.Y0s[exc] / self.U0s[exc]  # G(jω) = y₀/u₀ at the excited bins
-        self.g_over_den = self.g / self.den[exc]  # L = G·B/A = B·(G/A)
+        self.omega = self.sel[exc] * 2 * np.pi / (n * ts)
+        self.g_over_den = self.Y0s[exc] / self.U0s[exc] / self.den[exc]  # L = G·B/A with G = y₀/u₀
         # The candidate-independent factors of eqs (7)–(9), as separate real and imaginary planes:
         # the per-candidate arithmetic is done on real arrays, which numpy vectorises far better
         # than complex ones (complex division in particular).
@@ -426,13 +424,11 @@ class VirtualLoop:
         x[:, m:] -= s[:, ::-1]
         return x, dc[:, 0]
 
-    def response(self, theta: np.ndarray, want_u: bool = True, full_loop: bool = False
-                 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-        """(y (P, L), u (P, L) or None, the loop G(jω)K(jω) at the margin grid's bins (P, F)).
+    def response(self, theta: np.ndarray, want_u: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """(y (P, L), u (P, L) or None): the virtual step responses (the loop is :meth:`loop`).
 
         With K = B/A at the bins, eqs (7)–(9) are y = (B/q)·r·y₀ and u = (B/q)·r·u₀ with
-        q = B·r₁ = A·u₀ + B·y₀, so B/q = 1/r₁. ``full_loop``: the loop at every excited bin.
-        Sets ``last_residual``, |y| at the end of the period.
+        q = B·r₁ = A·u₀ + B·y₀, so B/q = 1/r₁. Sets ``last_residual``, |y| at the end of the period.
         """
         theta = np.atleast_2d(theta)
         p = theta.shape[0]
@@ -446,7 +442,7 @@ class VirtualLoop:
             self.last_residual[rows] = np.abs(last)
             if want_u:
                 u[rows] = self._transform(gr, gi, self.ru0_ri, work)[0][:, : self.n_seg]  # eq (9) as (r/r₁) u₀
-        return y, u, self.loop(theta, full_loop)
+        return y, u
 
     def figures(self, theta: np.ndarray, t: np.ndarray, start: int) -> dict[str, np.ndarray]:
         """Overshoot and settling time of the virtual step responses from sample ``start`` on and
@@ -720,7 +716,7 @@ class VTiger(Method):
             stable = nyquist_encirclements(closed) == self.open_loop_unstable_poles
         nan = np.full(p, np.nan)
         if precise or want_u:
-            y, u, _ = model.response(theta, want_u=want_u)
+            y, u = model.response(theta, want_u=want_u)
             figs = step_figures(step["t"][start:], y[:, start:], rise=precise)
             finite, residual, timed = np.all(np.isfinite(y), axis=1), model.last_residual, np.ones(p, dtype=bool)
         else:

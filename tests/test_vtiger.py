@@ -75,7 +75,7 @@ def test_batched_loop_equals_the_reference_implementation():
     u00, y00, r00 = (np.concatenate([[0.0], x[:3000]]) for x in (_exp.u, _exp.y, _exp.r))
     pop = ZN * np.random.default_rng(0).uniform(0.3, 1.7, (8, 3))
     ref = virtual_response(u00, y00, r00, pid(TS), pop, TS, hold=1)
-    y, u, _ = VirtualLoop(u00, y00, r00, pid(TS), TS, hold=1, single=False).response(pop)
+    y, u = VirtualLoop(u00, y00, r00, pid(TS), TS, hold=1, single=False).response(pop)
     np.testing.assert_allclose(y, ref.y, atol=1e-10)
     np.testing.assert_allclose(u, ref.u, atol=1e-10 * np.abs(ref.u).max())
 
