@@ -39,8 +39,10 @@ tracking:
   uri: null               # a tracking server; the environment variable MLFLOW_TRACKING_URI wins
   root: null              # embedded store folder; null: <launch folder>/outputs
   experiment: ddtune
+  required: false         # true: a job that cannot be tracked (server down, store unusable) exits 1
 
 plots: true              # false: no PNG figures (large sweeps)
+artifacts: all           # minimal: summary.json and controller.json only (thousand-job studies)
 strict: false            # true: a completed run whose verdict is not "improved" exits 1
 fail_on: []              # verdicts that make a completed run exit 1, e.g. [unstable, suspect]
 

@@ -17,6 +17,11 @@ Figures:
 * the data-based prediction's time beside the run's tune + validate time (target ≤ 20 %), for a
   periodic, a parametric and a virtual-response prediction.
 
+* a 200-job VRFT seed study (``plots=false``) through joblib, a private Ray and submitit's local
+  executor, each on 2 workers: jobs per second and the per-job overhead beyond the jobs' own
+  compute (``total_time_s``), i.e. (wall × workers − Σ compute) / jobs; target ≤ 0.3 s on joblib
+  and Ray (``--jobs`` sets the size).
+
 Later issues append their figures to :data:`BENCHMARKS`.
 """
 
@@ -231,6 +236,44 @@ def prediction_cost(repeat: int = 3) -> list[tuple[str, str, str]]:
     return rows
 
 
+#: The launchers of the seed study, each on 2 workers.
+LAUNCHERS = {
+    "joblib": ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"],
+    "ray (private)": ["hydra/launcher=ray", "hydra.launcher.ray.init.num_cpus=2"],
+    "submitit_local": ["hydra/launcher=submitit_local", "hydra.sweeper.max_batch_size=2"],
+}
+
+
+def launcher_overhead(jobs: int = 200, workers: int = 2) -> list[tuple[str, str, str]]:
+    """Wall time of a VRFT seed study per launcher, against the summed compute of its jobs."""
+    import json
+    import os
+
+    rows = []
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("MLFLOW_TRACKING_URI", None)
+    for name, extra in LAUNCHERS.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            cwd = Path(tmp)
+            cmd = [sys.executable, "-m", "pipeline", "-m", "plant=g1", "method=vrft", "data.duration=5",
+                   "plots=false", f"seed=range({jobs})", *extra]
+            t0 = time.perf_counter()
+            res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
+            wall = time.perf_counter() - t0
+            docs = [json.loads(p.read_text()) for p in cwd.glob("outputs/multirun/*/*/*/summary.json")]
+            if res.returncode != 0 or len(docs) != jobs:
+                rows.append((f"{jobs}-job seed study, {name}", f"failed ({len(docs)} summaries): "
+                             f"{(res.stderr.strip().splitlines() or [''])[-1][:200]}", ""))
+                continue
+            compute = sum(d["metrics"]["total_time_s"] for d in docs)
+            overhead = (wall * workers - compute) / jobs
+            rows.append((f"{jobs}-job VRFT seed study, {name} ({workers} workers)",
+                         f"{wall:.1f} s, {jobs / wall:.1f} jobs/s; compute {compute:.1f} s; overhead "
+                         f"{overhead:.2f} s/job; wall / (compute / {workers}) = {wall * workers / compute:.1f}×",
+                         "≤ 0.3 s/job" if name != "submitit_local" else ""))
+    return rows
+
+
 BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("vrft", vrft_scaling, False),
     ("end_to_end", end_to_end, True),
@@ -239,6 +282,7 @@ BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("vtiger", vtiger_nine, False),
     ("frit_rls", frit_rls_online, False),
     ("prediction", prediction_cost, False),
+    ("launchers", launcher_overhead, True),
 ]
 
 
@@ -246,12 +290,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pipeline.bench", description="print benchmark figures")
     ap.add_argument("--quick", action="store_true", help="skip the subprocess (end-to-end) figures")
     ap.add_argument("--only", nargs="*", help=f"run only these: {', '.join(b[0] for b in BENCHMARKS)}")
+    ap.add_argument("--jobs", type=int, default=200, help="size of the launchers' seed study (default 200)")
     args = ap.parse_args(argv)
     print("| figure | value | target |\n|---|---|---|")
     for name, fn, slow in BENCHMARKS:
         if (args.only and name not in args.only) or (args.quick and slow):
             continue
-        for row in fn():
+        for row in (fn(jobs=args.jobs) if name == "launchers" else fn()):
             print("| " + " | ".join(row) + " |", flush=True)
     return 0
 

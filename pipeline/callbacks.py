@@ -1,11 +1,10 @@
 """Hydra callback of the pipeline: the MLflow store before jobs start, a sweep's parent run, the
-sweep's closing table (printed, and saved as ``summary.md`` / ``summary.csv`` in the sweep folder),
-and a non-zero exit when any job of a sweep failed or ended with a verdict in ``fail_on`` (each
-listed in one line)."""
+sweep's closing table (printed, and saved as ``summary.md`` / ``summary.csv`` in the sweep folder;
+see :mod:`pipeline.sweep`), and a non-zero exit when any job of a sweep failed or ended with a
+verdict in ``fail_on`` (each listed in one line)."""
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import sys
@@ -15,26 +14,11 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from pipeline import ui
+from pipeline.sweep import sweep_axes, sweep_failures, sweep_jobs, sweep_size, sweep_table
 from pipeline.tracking import DOWN_ENV, KEYS_ENV, PARENT_ENV, SIZE_ENV, URI_ENV, _client, prepare, process_tags
 
 log = logging.getLogger(__name__)
-
-
-def sweep_axes(config: DictConfig) -> dict[str, list[str]]:
-    """The swept keys of a sweep and their values, from the command line and the preset's
-    ``hydra.sweeper.params`` (the command line wins for a key given in both)."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    typed = [str(o) for o in OmegaConf.to_container(config.hydra.overrides.task, resolve=False)]
-    node = config.hydra.sweeper.get("params")
-    params = OmegaConf.to_container(node, resolve=False) if OmegaConf.is_config(node) else dict(node or {})
-    given = {o.split("=", 1)[0] for o in typed}
-    lines = [f"{k}={v}" for k, v in params.items() if k not in given] + typed
-    axes = {}
-    for override in OverridesParser.create().parse_overrides(lines):
-        if override.is_sweep_override():
-            axes[override.get_key_element()] = list(override.sweep_string_iterator())
-    return axes
 
 
 def check_output_dir(path: str, key: str) -> None:
@@ -45,18 +29,33 @@ def check_output_dir(path: str, key: str) -> None:
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir():
-        print(f"error: {key}: {probe} is a file, so {folder} cannot be created", file=sys.stderr, flush=True)
+        print(f"error: {key}: {probe.resolve()} is a file, so {folder} cannot be created", file=sys.stderr, flush=True)
         raise SystemExit(1)
     if not os.access(probe, os.W_OK | os.X_OK):
         print(f"error: {key}: {folder} cannot be created: {probe} is not writable", file=sys.stderr, flush=True)
         raise SystemExit(1)
 
 
-def sweep_size(axes: dict[str, list[str]]) -> int:
-    size = 1
-    for values in axes.values():
-        size *= len(values)
-    return size
+#: Launchers whose jobs may run on other machines.
+CLUSTER_LAUNCHERS = ("ray_cluster", "slurm", "submitit_slurm")
+
+
+def _parent_summary(jobs, failures, table: str, axes, size: int, command: str):
+    """The parent run's description, metrics and table artifact from the sweep's jobs."""
+    rows = [{"method": (j.doc or {}).get("method"), "status": (j.doc or {}).get("status"),
+             "J": ((j.doc or {}).get("metrics") or {}).get("J")} for j in jobs]
+    return ui.parent_description(command, axes, size, failures, table), ui.sweep_metrics(rows)
+
+
+def pin_sweep_dir(config: DictConfig) -> None:
+    """Make the sweep folder absolute (as resolved here, its timestamp included) for every job:
+    workers of a Ray cluster run in their own folder and would put a relative one there."""
+    from omegaconf import open_dict, read_write
+
+    folder = Path(str(config.hydra.sweep.dir)).resolve()
+    quoted = "'" + str(folder).replace("\\", "\\\\").replace("'", "\\'") + "'"
+    with read_write(config.hydra.overrides), open_dict(config.hydra.overrides):
+        config.hydra.overrides.hydra.append(f"hydra.sweep.dir={quoted}")
 
 
 class PipelineCallback(Callback):
@@ -65,6 +64,9 @@ class PipelineCallback(Callback):
     def __init__(self) -> None:
         self._parent: str | None = None
         self._uri: str | None = None
+        self._axes: dict[str, list[str]] = {}
+        self._exp: str | None = None
+        self._command = ""
 
     def _setup(self, config: DictConfig) -> tuple[str, str]:
         """The store (created once, under a lock) or the server (checked once, with a short timeout)
@@ -91,6 +93,18 @@ class PipelineCallback(Callback):
         os.environ[URI_ENV] = uri
         return uri, exp_id
 
+    def _close_parent(self, jobs, failures, table: str, sweep_dir: Path, expected: int | None) -> None:
+        client = _client(self._uri)
+        note, metrics = _parent_summary(jobs, failures, table, self._axes, expected or len(jobs), self._command)
+        client.set_tag(self._parent, "sweep.failed_jobs", str(len(failures)))
+        client.set_tag(self._parent, "mlflow.note.content", note)
+        for key, value in metrics.items():
+            client.log_metric(self._parent, key, value)
+        for name in ("summary.csv", "summary.md"):
+            if (sweep_dir / name).exists():
+                client.log_artifact(self._parent, str(sweep_dir / name))
+        client.set_terminated(self._parent, status="FAILED" if failures else "FINISHED")
+
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
         check_output_dir(str(config.hydra.run.dir), "hydra.run.dir")
         self._setup(config)
@@ -103,17 +117,35 @@ class PipelineCallback(Callback):
         except Exception as err:  # noqa: BLE001 - progress lines are a convenience
             log.debug("sweep axes unknown: %s", err)
         check_output_dir(str(config.hydra.sweep.dir), "hydra.sweep.dir")
+        pin_sweep_dir(config)
         uri, exp_id = self._setup(config)
         if not uri:
             return
+        launcher = config.hydra.runtime.choices.get("hydra/launcher")
+        if launcher in CLUSTER_LAUNCHERS and uri.startswith("sqlite:"):
+            print(f"warning: hydra/launcher={launcher}: the jobs log to the embedded store {uri}, which only this "
+                  f"machine's jobs can reach; for jobs on other machines start `python -m pipeline.server` and "
+                  f"export MLFLOW_TRACKING_URI", file=sys.stderr, flush=True)
         try:
             # the overrides as typed: interpolations in them (${hydra:job.num}) belong to the jobs
             overrides = [str(o) for o in OmegaConf.to_container(config.hydra.overrides.task, resolve=False)]
-            run = _client(uri).create_run(exp_id, run_name=("sweep " + " ".join(overrides))[:250],
-                                          tags={"sweep.overrides": " ".join(overrides)[:5000],
-                                                "sweep.dir": str(Path(str(config.hydra.sweep.dir)).resolve()),
-                                                **process_tags()})
-            self._parent, self._uri = run.info.run_id, uri
+            axes = sweep_axes(config)
+            choices = config.hydra.runtime.choices
+            self._command = "python -m pipeline -m " + " ".join(overrides)
+            client = _client(uri)
+            run = client.create_run(exp_id, run_name=ui.sweep_name(axes, sweep_size(axes), choices.get("experiment")),
+                                    tags={"sweep.overrides": " ".join(overrides)[:5000],
+                                          "sweep.dir": str(Path(str(config.hydra.sweep.dir)).resolve()),
+                                          "mlflow.note.content": f"`{self._command}` (running)",
+                                          **ui.provenance_tags(choices.get("hydra/launcher")), **process_tags()})
+            self._parent, self._uri, self._axes, self._exp = run.info.run_id, uri, axes, exp_id
+            from mlflow.entities import Param
+
+            params = {f"sweep.{k}": ",".join(v) for k, v in axes.items()}
+            params.update({o.split("=", 1)[0].lstrip("+~"): o.split("=", 1)[1] for o in overrides
+                           if "=" in o and o.split("=", 1)[0].lstrip("+~") not in axes})
+            params["jobs"] = str(sweep_size(axes))
+            client.log_batch(run.info.run_id, params=[Param(k[:250], v[:6000]) for k, v in params.items()])
             os.environ[PARENT_ENV] = self._parent
             log.info("MLflow parent run %s for the sweep", self._parent)
         except Exception as err:  # noqa: BLE001
@@ -123,9 +155,12 @@ class PipelineCallback(Callback):
         from pipeline.verdict import fail_on
 
         sweep_dir = Path(str(config.hydra.sweep.dir))
+        size = os.environ.get(SIZE_ENV)
+        expected = int(size) if size and size.isdigit() else None
+        jobs = sweep_jobs(sweep_dir, self._uri, self._parent, expected)
+        table = ""
         try:
-            table = sweep_table(sweep_dir, list(os.environ.get(KEYS_ENV, "").split(",")) if os.environ.get(KEYS_ENV)
-                                else [])
+            table = sweep_table(jobs, [k for k in os.environ.get(KEYS_ENV, "").split(",") if k], sweep_dir)
             if table:
                 print(table, flush=True)
         except Exception as err:  # noqa: BLE001 - the table is a convenience; the summaries are safe
@@ -134,14 +169,15 @@ class PipelineCallback(Callback):
             failing = fail_on(OmegaConf.to_container(config, resolve=False))
         except Exception:  # noqa: BLE001 - a bad fail_on fails each job already
             failing = set()
-        failures = sweep_failures(sweep_dir, failing)
+        failures = sweep_failures(jobs, failing, expected)
         if self._parent:
             try:
-                client = _client(self._uri)
-                client.set_tag(self._parent, "sweep.failed_jobs", str(len(failures)))
-                client.set_terminated(self._parent, status="FAILED" if failures else "FINISHED")
+                self._close_parent(jobs, failures, table, sweep_dir, expected)
             except Exception as err:  # noqa: BLE001
                 log.warning("MLflow parent run could not be closed (%s)", err)
+            print(f"MLflow sweep: {ui.runs_url(self._uri, self._exp)}" + (
+                "" if self._uri.startswith("http") else f"  (after: mlflow ui --backend-store-uri {self._uri})"),
+                flush=True)
             os.environ.pop(PARENT_ENV, None)
         for key in (SIZE_ENV, KEYS_ENV, DOWN_ENV):
             os.environ.pop(key, None)
@@ -150,60 +186,3 @@ class PipelineCallback(Callback):
                 print(f"error: {job_dir}: {error}", file=sys.stderr)
             print(f"error: {len(failures)} job(s) of the sweep failed", file=sys.stderr)
             raise SystemExit(1)
-
-
-def _summaries(sweep_dir: Path):
-    for path in sorted(sweep_dir.glob("**/summary.json")):
-        try:
-            yield path, json.loads(path.read_text())
-        except (OSError, ValueError):
-            yield path, None
-
-
-def sweep_failures(sweep_dir: Path, fail_on: set[str] = frozenset()) -> list[tuple[str, str]]:
-    """(job folder, error) of every job of a sweep whose summary says failed, or whose verdict is in ``fail_on``."""
-    out = []
-    for path, doc in _summaries(sweep_dir):
-        if doc is None:
-            out.append((str(path.parent), "unreadable summary.json"))
-        elif doc.get("status") != "ok":
-            out.append((str(path.parent), str(doc.get("error"))))
-        elif doc.get("verdict") in fail_on:
-            out.append((str(path.parent), f"verdict {doc['verdict']}: {'; '.join(doc.get('reasons') or [])}"))
-    return out
-
-
-#: Columns of a sweep's table besides the swept keys.
-TABLE_METRICS = ("J", "J0", "overshoot_pct", "settling_time_s", "gain_margin_db", "phase_margin_deg")
-
-
-def sweep_table(sweep_dir: Path, keys: list[str]) -> str:
-    """The sweep's table from its jobs' summaries: saved as summary.md and summary.csv, returned as markdown."""
-    import pandas as pd
-
-    from pipeline.report import to_markdown
-
-    rows = []
-    for path, doc in _summaries(sweep_dir):
-        if doc is None:
-            continue
-        overrides = path.parent / ".hydra" / "overrides.yaml"
-        chosen = {}
-        if overrides.exists():
-            for line in OmegaConf.load(overrides):
-                k, _, v = str(line).partition("=")
-                if not keys or k in keys:
-                    chosen[k] = v
-        row = {"job": path.parent.name, **chosen, "status": doc.get("status"), "verdict": doc.get("verdict")}
-        metrics = doc.get("metrics") or {}
-        row.update({k: metrics.get(k) for k in TABLE_METRICS if k in metrics})
-        row.update(doc.get("params") or {})
-        rows.append(row)
-    if not rows:
-        return ""
-    df = pd.DataFrame(rows)
-    df = df.sort_values("job", key=lambda c: c.map(lambda s: int(s.split("_")[0]) if s.split("_")[0].isdigit() else 1 << 30))
-    df.to_csv(sweep_dir / "summary.csv", index=False)
-    text = to_markdown(df.reset_index(drop=True))
-    (sweep_dir / "summary.md").write_text(text + "\n")
-    return text

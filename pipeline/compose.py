@@ -39,6 +39,22 @@ def compose_config(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
         return compose("config", overrides=list(overrides))
 
 
+def composed_defaults(choices: dict[str, Any]) -> DictConfig | None:
+    """The config these group choices compose to without any value override (inside a running
+    Hydra app too); None when it cannot be composed."""
+    from hydra import compose
+    from hydra.core.global_hydra import GlobalHydra
+
+    overrides = [f"{k}={v}" for k, v in choices.items() if v is not None and not k.startswith("hydra")]
+    try:
+        if GlobalHydra.instance().is_initialized():
+            return compose("config", overrides=overrides)
+        return compose_config(overrides)
+    except Exception as err:  # noqa: BLE001 - the params are then the whole config
+        log.debug("defaults of %s not composed: %s", overrides, err)
+        return None
+
+
 def instantiate_group(cfg: DictConfig, group: str, **kwargs: Any) -> Any:
     """``hydra.utils.instantiate`` of one config group, with errors that name ``group.<key>``."""
     from hydra.errors import InstantiationException
@@ -207,7 +223,9 @@ def initial_params_spec(cfg: DictConfig) -> dict[str, float]:
 
 def one_line(err: BaseException) -> str:
     """The one-line message of an error (``key: message`` for config errors)."""
-    if isinstance(err, ConfigError):
+    from pipeline.tracking import TrackingError
+
+    if isinstance(err, (ConfigError, TrackingError)):
         return str(err).splitlines()[0]
     text = str(err).strip().splitlines()
     return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")

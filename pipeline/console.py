@@ -24,10 +24,13 @@ def ui_link(uri: str, experiment_id: str | None, run_id: str | None) -> str:
     """How to open a run: the URL (classic runs view) and, for the embedded store, the command to serve it."""
     if not run_id or not experiment_id:
         return ""
+    from pipeline.ui import runs_url
+
     path = f"#/experiments/{experiment_id}/runs/{run_id}"
+    compare = f"\ncompare runs: {runs_url(uri, experiment_id)}"
     if uri.startswith(("http://", "https://")):
-        return f"{uri.rstrip('/')}/{path}"
-    return f"mlflow ui --backend-store-uri {uri}  then  http://127.0.0.1:5000/{path}"
+        return f"{uri.rstrip('/')}/{path}{compare}"
+    return f"mlflow ui --backend-store-uri {uri}  then  http://127.0.0.1:5000/{path}{compare}"
 
 
 def headline(metrics: Mapping[str, float]) -> str:

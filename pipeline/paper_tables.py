@@ -62,7 +62,7 @@ def table1(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
         best.append(sub.idxmin() if len(sub) else "–")
     perf.loc["lowest J"] = best
 
-    param_cols = [c for c in ("metrics.param.KP", "metrics.param.KI", "metrics.param.KD", "metrics.param.a") if c in df]
+    param_cols = [c for c in ("metrics.gain.KP", "metrics.gain.KI", "metrics.gain.KD", "metrics.gain.a") if c in df]
     gains = df.groupby(["case_no", "label"])[param_cols].mean().reset_index()
     gains.columns = ["case", "method"] + [c.split(".")[-1] for c in param_cols]
     return perf.reset_index(), gains
@@ -79,8 +79,8 @@ def vtiger(df: pd.DataFrame) -> tuple[pd.DataFrame]:
         "virtual overshoot %": "metrics.virtual_overshoot_pct", "true overshoot %": "metrics.overshoot_pct",
         "virtual settling s": "metrics.virtual_settling_time_s", "true settling s": "metrics.settling_time_s",
         "max |y - y_virtual|": "metrics.virtual_error_max", "GM dB": "metrics.gain_margin_db",
-        "PM deg": "metrics.phase_margin_deg", "KP": "metrics.param.KP", "KI": "metrics.param.KI",
-        "KD": "metrics.param.KD", "tune s": "metrics.tune_time_s",
+        "PM deg": "metrics.phase_margin_deg", "KP": "metrics.gain.KP", "KI": "metrics.gain.KI",
+        "KD": "metrics.gain.KD", "tune s": "metrics.tune_time_s",
     }
     present = {k: v for k, v in cols.items() if v in df}
     out = df.groupby("tags.choice.plant")[list(present.values())].mean()

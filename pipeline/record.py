@@ -79,9 +79,10 @@ def write_csv(path: Path, columns: Mapping[str, np.ndarray], digits: int = 17) -
 
 
 def write_outputs(out_dir: Path, job: "JobState", doc: Mapping[str, Any], error: str | None,
-                  figures: bool = True) -> list[Path]:
+                  figures: bool = True, minimal: bool = False) -> list[Path]:
     """summary.json first (so a finished result is never lost), then data, controller and (unless
-    ``figures`` is false: ``plots=false``) the figures."""
+    ``figures`` is false: ``plots=false``) the figures; ``minimal`` (``artifacts=minimal``): the
+    summary and the controller only."""
     from pipeline import plots
     from pipeline.compose import one_line
     from pipeline.recorded import sidecar, sidecar_path, to_frame
@@ -90,18 +91,18 @@ def write_outputs(out_dir: Path, job: "JobState", doc: Mapping[str, Any], error:
     files = [write_json(out_dir / SUMMARY, doc)]
     try:
         exp = job.raw
-        if exp is not None:
+        if exp is not None and not minimal:
             files.append(write_csv(out_dir / "experiment.csv", to_frame(exp)))
             files.append(write_json(sidecar_path(out_dir / "experiment.csv"),
                                     sidecar(exp, doc.get("initial_params"), doc.get("controller"))))
         result = job.result
         if result is not None and not error:
             files.append(write_json(out_dir / "controller.json", result.to_dict()))
-            if result.trace is not None:
+            if result.trace is not None and not minimal:
                 files.append(write_csv(out_dir / "gains.csv", {"t": exp.t, **{
                     n: result.trace.gains[:, i] for i, n in enumerate(result.names)}}, digits=10))
         val = job.validation
-        if val is not None and val.loop is not None and not error:
+        if val is not None and val.loop is not None and not error and not minimal:
             cols = {"t": exp.t, "r": val.loop.r, "u": val.loop.u, "y": val.loop.y}
             if val.loop.y_true is not None and np.any(val.loop.y_true != val.loop.y):
                 cols["y_true"] = val.loop.y_true
@@ -121,15 +122,23 @@ def log_run(tracker: "Tracker", doc: Mapping[str, Any], job: "JobState", files: 
             error: str | None) -> None:
     """Metrics, step metrics, status and artifacts of one job in its MLflow run (its params were
     logged when it started)."""
-    if doc["metrics"]:
-        tracker.log_metrics(doc["metrics"])
-    tracker.log_metrics({f"param.{k}": v for k, v in doc["params"].items()})
+    from pipeline import ui
+
+    result = job.result
+    criterion = ui.criterion_name(result.criterion) if result is not None else None
+    tracker.log_metrics(ui.comparable_metrics(doc["metrics"] or {}, doc["params"] or {}, criterion,
+                                              result.cost if result is not None and not error else None))
     series = job.result.series if job.result is not None else {}
     for key, values in series.items():  # online methods: SSE per period, gains over time
         for i, v in enumerate(values):
             tracker.step_metric(key, v, i)
     tracker.flush()
     tracker.set_tags({"status": doc["status"], **({"error": error} if error else {}),
-                      **({"verdict": doc["verdict"]} if doc.get("verdict") else {})})
+                      **({"verdict": doc["verdict"]} if doc.get("verdict") else {}),
+                      **({"criterion": result.criterion or criterion} if result is not None else {}),
+                      "mlflow.note.content": ui.job_description(doc)})
+    experiment = next((p for p in files if p.name == "experiment.csv"), None)
+    if experiment is not None:
+        tracker.log_dataset(experiment, doc.get("data"))
     tracker.log_artifacts(files, out_dir)
     tracker.finish(ok=error is None, status="KILLED" if doc["status"] == "killed" else None)

@@ -58,8 +58,7 @@ def runs_frame(uri: str | None = None, experiment: str = DEFAULT_EXPERIMENT, swe
         raise SystemExit(f"error: the MLflow store {uri} cannot be read: {' '.join(str(err).split())[:300]}") from None
     if exp is None:
         raise SystemExit(f"error: no MLflow experiment {experiment!r} at {uri}")
-    mlflow.set_tracking_uri(uri)
-    df = mlflow.search_runs([exp.experiment_id], max_results=100000)
+    df = _search_runs(uri, exp.experiment_id)
     if df.empty:
         return df
     parent_col = "tags.mlflow.parentRunId"
@@ -75,6 +74,35 @@ def runs_frame(uri: str | None = None, experiment: str = DEFAULT_EXPERIMENT, swe
     if status:
         df = df[df["status"] == status]
     return df.reset_index(drop=True)
+
+
+def _search_runs(uri: str, experiment_id: str) -> pd.DataFrame:
+    """``mlflow.search_runs`` (paged) on ``uri``, leaving the process's tracking URI as it was
+    (MLflow's setter also sets MLFLOW_TRACKING_URI, which later runs in this process would follow)."""
+    import mlflow
+
+    before_env, before = os.environ.get("MLFLOW_TRACKING_URI"), mlflow.get_tracking_uri()
+    mlflow.set_tracking_uri(uri)
+    try:
+        return mlflow.search_runs([experiment_id], max_results=100000)
+    finally:
+        mlflow.set_tracking_uri(before)
+        if before_env is None:
+            os.environ.pop("MLFLOW_TRACKING_URI", None)
+        else:
+            os.environ["MLFLOW_TRACKING_URI"] = before_env
+
+
+def ui_url(uri: str | None, experiment: str, sweep: str) -> str:
+    """The classic runs view filtered to a sweep's jobs (``--ui``)."""
+    from pipeline.ui import runs_url
+
+    jobs = runs_frame(uri, experiment, sweep, status=None)
+    if jobs.empty or "tags.sweep.dir" not in jobs:
+        raise SystemExit(f"error: --sweep {sweep}: no runs of that sweep")
+    folder = jobs["tags.sweep.dir"].dropna().iloc[0]
+    return runs_url(uri or resolve_uri({}, os.getcwd())[0], str(jobs["experiment_id"].iloc[0]),
+                    f"tags.`sweep.dir` = '{folder}'")
 
 
 def _latest_sweep(df: pd.DataFrame, is_parent: pd.Series, status: str | None) -> pd.DataFrame:
@@ -100,13 +128,13 @@ PARAM_ORDER = ("KP", "KI", "KD")
 
 
 def ordered_columns(cols: Sequence[str]) -> list[str]:
-    """Headline metrics first, then other metrics, then ``param.*`` (KP, KI, KD first)."""
+    """Headline metrics first, then other metrics, then ``gain.*`` (KP, KI, KD first)."""
     cols = [c for c in cols if c != "best_cost"]
-    params = [c for c in cols if c.startswith("param.")]
+    params = [c for c in cols if c.startswith("gain.")]
     rest = [c for c in cols if c not in params]
     head = [c for c in FIRST if c in rest]
     tail = sorted(c for c in rest if c not in head)
-    rank = {f"param.{p}": i for i, p in enumerate(PARAM_ORDER)}
+    rank = {f"gain.{p}": i for i, p in enumerate(PARAM_ORDER)}
     params.sort(key=lambda c: (rank.get(c, len(rank)), c))
     return head + tail + params
 
@@ -147,7 +175,7 @@ def table(df: pd.DataFrame, by: Sequence[str] | None = None, stat: str = "mean",
     values.columns = [c[len("metrics."):] for c in metric_cols]
     values = values.dropna(axis=1, how="all")
     if not everything:
-        values = values[[c for c in values.columns if c in HEADLINE or c.startswith("param.")]]
+        values = values[[c for c in values.columns if c in HEADLINE or c.startswith("gain.")]]
     values = values[ordered_columns(values.columns)]
     verdicts = df["tags.verdict"].fillna("-") if "tags.verdict" in df else pd.Series("-", index=df.index)
     if "status" in df:  # (with --include-failed: a killed, failed or running run is that, never a result)
@@ -202,7 +230,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--all", action="store_true", help="every metric, not only J, J0, step figures and margins")
     ap.add_argument("--include-failed", action="store_true", help="include failed and running runs")
     ap.add_argument("--csv", type=Path, help="write the table to this CSV file")
+    ap.add_argument("--ui", action="store_true",
+                    help="print the MLflow UI's URL of the sweep's runs (--sweep, default the latest) instead")
     args = ap.parse_args(argv)
+    if args.ui:
+        print(ui_url(args.uri, args.experiment, args.sweep or "latest"))
+        return 0
     df = runs_frame(args.uri, args.experiment, args.sweep, status=None)
     if not args.include_failed and not df.empty:
         left = df[df["status"] != "FINISHED"]

@@ -8,6 +8,7 @@ The pipeline tells the two kinds of method apart by type (:class:`~methods.base.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import sys
@@ -25,6 +26,8 @@ from methods.base import OnlineMethod, Progress, TuningResult
 from methods.core.controllers import LinearController
 from methods.core.errors import ConfigError
 from methods.core.experiment import Experiment
+import pipeline.resolvers  # noqa: F401,E402 - the ddtune.* resolvers, registered in every worker that runs a job
+from pipeline import ui
 from pipeline.validate import Validation
 
 log = logging.getLogger("pipeline")
@@ -245,7 +248,9 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
                          verdict=None if verdict is None else verdict.verdict,
                          reasons=[] if verdict is None else list(verdict.reasons))
     try:
-        files = record.write_outputs(out_dir, job, doc, error, figures=bool(cfg.get("plots", True) is not False))
+        minimal = cfg.get("artifacts", "all") == "minimal"
+        files = record.write_outputs(out_dir, job, doc, error, figures=bool(cfg.get("plots", True) is not False)
+                                     and not minimal, minimal=minimal)
     except OSError as err:  # a full or read-only disk: the run fails, in one line, and MLflow says so
         status, error = "failed", f"could not write the results to {out_dir}: {err.strerror or err}"
         doc = {**doc, "status": status, "error": error}
@@ -295,21 +300,28 @@ def open_job_tracker(cfg: DictConfig, hc: Any, choices: dict, seed: int | None, 
     None, why it is not tracked or None). Tracking never loses the job's result."""
     from pipeline.compose import one_line
     from pipeline.schema import Tracking
-    from pipeline.tracking import PARENT_ENV, Tracker, flatten, prepare, process_tags
+    from pipeline.tracking import PARENT_ENV, Tracker, prepare, process_tags
 
     try:
         tracking = OmegaConf.to_container(cfg.get("tracking") or {}, resolve=True)
         settings = Tracking.check(tracking)
-    except Exception as err:  # noqa: BLE001 - a bad tracking key fails the run (check_settings) untracked
-        return None, one_line(err)
+    except Exception:  # noqa: BLE001 - a bad tracking key fails the run (check_settings); it is recorded
+        # as FAILED where the valid keys (or the defaults) put the store
+        tracking = {k: v for k, v in (OmegaConf.to_container(cfg.get("tracking") or {}, resolve=False) or {}).items()
+                    if k in ("uri", "root", "experiment") and isinstance(v, str) and v.strip() and "${" not in v
+                    and not (k == "root" and Path(v).is_file())}
+        settings = Tracking.check(tracking)
     if not settings.enabled:
         return None, None
     try:
         uri, exp_id = prepare(tracking, launch_dir)
-        run_name = f"{choices.get('method')}|{choices.get('plant')}|{choices.get('data')}|seed={seed}"
+        swept = ui.swept_values(hc) if multirun else None
+        run_name = ui.run_name(choices, swept, seed)
         tags = {f"choice.{k}": v for k, v in choices.items() if v is not None}
         tags["job.output_dir"] = str(out_dir)
+        tags["job.overrides"] = json.dumps([str(o) for o in OmegaConf.to_container(hc.overrides.task, resolve=False)])
         tags.update(process_tags())
+        tags.update(ui.provenance_tags(hc.runtime.choices.get("hydra/launcher")))
         if multirun:
             tags["sweep.dir"] = str(Path(hc.sweep.dir).resolve())
         tracker = Tracker(uri, exp_id, run_name, tags, parent_run_id=os.environ.get(PARENT_ENV) if multirun else None)
@@ -318,11 +330,7 @@ def open_job_tracker(cfg: DictConfig, hc: Any, choices: dict, seed: int | None, 
         log.warning("MLflow tracking unavailable (%s): results are in %s only", one_line(err), out_dir)
         return None, one_line(err)
     try:
-        try:
-            values = OmegaConf.to_container(cfg, resolve=True)
-        except Exception:  # noqa: BLE001 - a broken interpolation is the run's error; log what was typed
-            values = OmegaConf.to_container(cfg, resolve=False)
-        tracker.log_params(flatten(values))
+        tracker.log_params(ui.job_params(cfg, choices))
     except Exception as err:  # noqa: BLE001
         log.warning("MLflow params not logged: %s", one_line(err))
     return tracker, None

@@ -114,6 +114,7 @@ class Settings:
     tracking: Tracking = field(default_factory=Tracking)
     plots: bool = True
     strict: bool = False
+    artifacts: str = "all"
 
 
 #: Top-level keys besides the groups and the run's own (set by presets, Hydra or its launchers).
@@ -138,7 +139,18 @@ def check_settings(cfg: Mapping[str, Any]) -> Settings:
         refuse_nested_targets(cfg.get(group), group)
     return Settings(seed=_int(cfg.get("seed", 0), "seed", 0), acquire=Acquire.check(node("acquire")),
                     validate=Validate.check(node("validate")), tracking=Tracking.check(node("tracking")),
-                    plots=_bool(cfg.get("plots", True), "plots"), strict=_bool(cfg.get("strict", False), "strict"))
+                    plots=_bool(cfg.get("plots", True), "plots"), strict=_bool(cfg.get("strict", False), "strict"),
+                    artifacts=_choice(cfg.get("artifacts", "all"), "artifacts", ARTIFACTS))
+
+
+#: What a run writes and logs: everything, or its summary and tuned controller (thousand-job studies).
+ARTIFACTS = ("all", "minimal")
+
+
+def _choice(value: Any, key: str, options: tuple[str, ...]) -> str:
+    if value not in options:
+        raise ConfigError(key, f"must be one of {', '.join(options)}, got {value!r}")
+    return str(value)
 
 
 def refuse_nested_targets(value: Any, key: str) -> None:

@@ -58,10 +58,15 @@ class TrackingError(RuntimeError):
 
 #: MLflow's HTTP retry settings the pipeline sets unless the user did: a server that is down costs
 #: seconds per call, not minutes (MLflow's defaults retry 7 times with a growing back-off).
-HTTP_DEFAULTS = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "1", "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "0.5",
+HTTP_DEFAULTS = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "1", "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
                  "MLFLOW_HTTP_REQUEST_TIMEOUT": "5"}
 #: Set by the launching process when the tracking server did not answer: jobs skip tracking at once.
 DOWN_ENV = "DDTUNE_TRACKING_DOWN"
+#: What a job reads from the environment the launching process prepared: launchers whose workers do
+#: not inherit it (a Ray cluster) forward these (``${ddtune.forwarded_env:}``).
+FORWARDED_ENV = (URI_ENV, PARENT_ENV, SIZE_ENV, KEYS_ENV, DOWN_ENV, *HTTP_DEFAULTS,
+                 "MLFLOW_TRACKING_USERNAME", "MLFLOW_TRACKING_PASSWORD", "MLFLOW_TRACKING_TOKEN",
+                 "MLFLOW_TRACKING_INSECURE_TLS", "MLFLOW_TRACKING_SERVER_CERT_PATH")
 
 
 def _db_path(uri: str) -> Path | None:
@@ -164,11 +169,22 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def search_all(client, experiment_ids: list[str], filter_string: str = "", page: int = 1000):
+    """Every run that matches, page by page (a store of thousands of runs)."""
+    token = None
+    while True:
+        runs = client.search_runs(experiment_ids, filter_string=filter_string, max_results=page, page_token=token)
+        yield from runs
+        token = runs.token
+        if not token:
+            return
+
+
 def close_stale_runs(client, experiment_id: str) -> int:
     """Mark KILLED the RUNNING runs started on this host by a process that no longer exists."""
     host = socket.gethostname()
     try:
-        runs = client.search_runs([experiment_id], filter_string="attributes.status = 'RUNNING'", max_results=1000)
+        runs = list(search_all(client, [experiment_id], "attributes.status = 'RUNNING'"))
     except Exception as err:  # noqa: BLE001 - a convenience; never blocks a launch
         log.debug("stale runs not checked: %s", err)
         return 0
@@ -254,6 +270,23 @@ class Tracker:
         self._last_flush = time.perf_counter()
         for i in range(0, len(items), 1000):
             _retry(lambda: self.client.log_batch(self.run_id, metrics=items[i:i + 1000]))
+
+    def log_dataset(self, csv: Path, name: str | None = None) -> None:
+        """The experiment's data as the run's input dataset (name, digest and source), so the UI's
+        Datasets column shows which runs were tuned on the same data."""
+        import mlflow.data
+        import pandas as pd
+        from mlflow.entities import DatasetInput, InputTag
+
+        import warnings
+
+        frame = pd.read_csv(csv)
+        with warnings.catch_warnings():  # (MLflow's hints on integer columns and on the source's kind)
+            warnings.simplefilter("ignore")
+            dataset = mlflow.data.from_pandas(frame, source=str(csv.resolve()), name=f"{name or 'experiment'} data")
+            entity = dataset._to_mlflow_entity()
+        _retry(lambda: self.client.log_inputs(self.run_id, [DatasetInput(entity, [InputTag("mlflow.data.context",
+                                                                                            "tuning")])]))
 
     def set_tags(self, tags: Mapping[str, Any]) -> None:
         items = [self._tag(k, str(v)[:5000]) for k, v in tags.items()]

@@ -204,6 +204,8 @@ def validate(plant: Plant, raw: Experiment, data: Experiment, result: TuningResu
     j, yd = tracking_cost(loop.y, loop.r, m)
     if j is not None:
         metrics["J"] = j
+    e = loop.y - loop.r
+    metrics["J_track"] = float(e @ e)  # the tuned loop's tracking error, beside the initial J0_track (every method)
     if raw.meta.get("is_step"):
         metrics.update(judged_step_metrics(raw.t, loop.y, loop.y_true, raw.meta.get("step_start", 0.0)))
     metrics.update(effort(loop.u))

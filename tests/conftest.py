@@ -20,6 +20,45 @@ def store(tmp_path_factory) -> Path:
     return root
 
 
+@pytest.fixture(scope="session")
+def tracking_server(tmp_path_factory):
+    """``python -m pipeline.server`` on a free port of 127.0.0.1 for the session (one per xdist worker
+    that needs one): its URI, read from the line it prints."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from helpers import free_port, wait_for
+
+    root = tmp_path_factory.mktemp("server")
+    log = root / "server.log"  # (a file, not a pipe that nobody drains: the server would block on it)
+    with open(log, "w") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "pipeline.server", "--port", str(free_port()), "--root",
+                                 str(root)], stdout=out, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+    def uri():
+        return next((line.split("=", 1)[1] for line in log.read_text().splitlines()
+                     if line.startswith("export MLFLOW_TRACKING_URI=")), None)
+
+    try:
+        assert wait_for(lambda: uri() or proc.poll() is not None, 120, 0.2) and uri(), log.read_text()[-2000:]
+        yield uri()
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)  # (the server and its workers: one process group)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+
+
+@pytest.fixture(autouse=True)
+def no_tracking_uri_from_elsewhere(monkeypatch):
+    """Every test starts without MLFLOW_TRACKING_URI (a test that sets it cannot move the next one's runs)."""
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+
+
 @pytest.fixture
 def run(store, tmp_path) -> Runner:
     return Runner(store, tmp_path)

@@ -36,7 +36,7 @@ class Runner:
     #: Groups the spine tests pin unless a test chooses them (the app's default is the USM Case 1).
     PINNED = ("plant=g1", "method=vrft")
 
-    def __call__(self, *overrides: str, expect_fail: bool = False):
+    def __call__(self, *overrides: str, expect_fail: bool = False, out_dir: Path | None = None):
         from hydra.core.hydra_config import HydraConfig
         from hydra.types import RunMode
         from omegaconf import OmegaConf, open_dict
@@ -44,7 +44,7 @@ class Runner:
         from pipeline.run import run_job
 
         self.count += 1
-        out_dir = self.tmp_path / f"job{self.count}"
+        out_dir = out_dir or self.tmp_path / f"job{self.count}"
         pinned = [p for p in self.PINNED if self.pin and not any(o.startswith(p.split("=")[0] + "=") for o in overrides)]
         # (figures cost a third of a small run: the tests that look at them ask for plots=true)
         quiet = [] if any(o.startswith("plots=") for o in overrides) else ["plots=false"]
@@ -66,7 +66,8 @@ class Runner:
         finally:
             if env_uri is not None:
                 os.environ["MLFLOW_TRACKING_URI"] = env_uri
-        doc = json.loads((out_dir / "summary.json").read_text())
+        summary = out_dir / "summary.json"
+        doc = json.loads(summary.read_text()) if summary.exists() else None
         return doc, out_dir
 
     def mlflow_run(self, run_id: str):
@@ -106,4 +107,69 @@ def ideal_usm_case(theta_star=(40.0, 0.05, 150.0)):
     d0 = closed_loop(plant, c.tf([4.0, 0.1, 1.0]), r, seed=0)
     exp = Experiment(ts=ts, t=t, r=r, u=d0.u, y=d0.y)
     return plant, g, c, m, exp
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def wait_for(predicate, timeout: float = 60.0, every: float = 0.1) -> bool:
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(every)
+    return False
+
+
+# -- sweeps logged to a tracking server (tests/test_cluster.py, tests/test_browser.py) ----------------
+def children(uri: str, parent: str):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(uri)
+    exp = client.get_run(parent).info.experiment_id
+    return client, client.search_runs([exp], filter_string=f"tags.mlflow.parentRunId = '{parent}'", max_results=1000)
+
+
+def parent_of(uri: str, sweep_dir: Path):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("ddtune")
+    runs = client.search_runs([exp.experiment_id], filter_string=f"tags.`sweep.dir` = '{sweep_dir.resolve()}' and "
+                                                                 "tags.`sweep.overrides` != ''")
+    parents = [r for r in runs if "mlflow.parentRunId" not in r.data.tags]
+    assert len(parents) == 1, [r.info.run_name for r in runs]
+    return parents[0]
+
+
+def check_sweep(res: "subprocess.CompletedProcess", cwd: Path, uri: str, jobs: int = 16) -> None:
+    """Every job FINISHED under one FINISHED parent, its summary in the sweep folder, its artifacts
+    readable through the server, and the sweep's table printed."""
+    import mlflow
+
+    assert res.returncode == 0, res.stderr[-3000:]
+    (sweep_dir,) = list(cwd.glob("outputs/multirun/*/*"))
+    docs = {p.parent.name: json.loads(p.read_text()) for p in sweep_dir.glob("*/summary.json")}
+    assert len(docs) == jobs and all(d["status"] == "ok" for d in docs.values())
+    parent = parent_of(uri, sweep_dir)
+    assert parent.info.status == "FINISHED"
+    client, runs = children(uri, parent.info.run_id)
+    assert len(runs) == jobs and {r.info.status for r in runs} == {"FINISHED"}
+    assert {r.data.tags["job.output_dir"] for r in runs} == {str(sweep_dir / name) for name in docs}
+    one = runs[0]
+    local = docs[Path(one.data.tags["job.output_dir"]).name]
+    path = mlflow.artifacts.download_artifacts(run_id=one.info.run_id, artifact_path="summary.json", tracking_uri=uri,
+                                               dst_path=str(cwd / "downloaded"))
+    assert json.loads(Path(path).read_text())["params"] == local["params"]
+    assert (sweep_dir / "summary.md").read_text().count("| ok |") == jobs
+    assert res.stdout.count("| ok |") == jobs
+
+
 

@@ -61,13 +61,76 @@ CASES = {
     "a method that cannot use the data": (["method=vtiger", "data=sinusoid"],
                                           "data: vtiger tunes from step-response data, and data=sinusoid is not a step"),
     "zero validation repeats": (["validate.repeats=0"], "validate.repeats: must be a whole number >= 1"),
+    # sizes beyond what a run can hold, and values that overflow
+    "huge sampling time": (["plant.sample_time=1e308"], "plant.sample_time: 1e+308 s is outside [1e-07, 10000] s"),
+    "tiny sampling time": (["plant.sample_time=1e-9"], "plant.sample_time: 1e-09 s is outside [1e-07, 10000] s"),
+    "infinite duration": (["data.duration=1e308"], "data.duration: 1e+308 s at a sampling time of 0.01 s is inf samples"),
+    "too many samples": (["data.duration=1e9"], "data.duration: 1e+09 s at a sampling time of 0.01 s is 1e+11 samples, "
+                                                "above the limit of 10,000,000"),
+    "shorter than two samples": (["data.duration=0.001"], "data.duration: 0.001 s is shorter than two samples"),
+    "huge amplitude": (["data.amplitude=1e308"], "data.amplitude: 1e+308 is beyond ±1e+12"),
+    "huge offset": (["data.offset=-1e20"], "data.offset: -1e+20 is beyond ±1e+12"),
+    "unstable data filter": (["data.filter={num:[1],den:[1,-1.5],ts:0.01}"],
+                             "data.filter: the filter is unstable (pole radius 1.5)"),
+    # the run's own keys: types and ranges (pipeline.schema)
+    "text repeats": (["acquire.repeats=abc"], "acquire.repeats: must be a whole number >= 1, got 'abc'"),
+    "fractional repeats": (["acquire.repeats=1.5"], "acquire.repeats: must be a whole number >= 1, got 1.5"),
+    "text warm-up": (["acquire.warmup_s=abc"], "acquire.warmup_s: must be a finite number >= 0, got 'abc'"),
+    "negative warm-up": (["acquire.warmup_s=-1"], "acquire.warmup_s: must be a finite number >= 0, got -1"),
+    "gains not a mapping": (["acquire.initial_params=[1,2,3]"], "acquire.initial_params: expected named gains"),
+    "negative validation repeats": (["validate.repeats=-1"], "validate.repeats: must be a whole number >= 1, got -1"),
+    "text validation repeats": (["validate.repeats=two"], "validate.repeats: must be a whole number >= 1, got 'two'"),
+    "unknown predictor": (["validate.predictor=oracle"], "validate.predictor: unknown predictor 'oracle'"),
+    "validation reference not a mapping": (["validate.reference=7"], "validate.reference: expected a data-source config"),
+    "text seed": (["seed=abc"], "seed: must be a whole number >= 0, got 'abc'"),
+    "negative seed": (["seed=-1"], "seed: must be a whole number >= 0, got -1"),
+    "fractional seed": (["seed=1.5"], "seed: must be a whole number >= 0, got 1.5"),
+    "text plots": (["plots=maybe"], "plots: must be true or false, got 'maybe'"),
+    "text strict": (["strict=2"], "strict: must be true or false, got 2"),
+    "unknown artifacts option": (["artifacts=some"], "artifacts: must be one of all, minimal, got 'some'"),
+    "text tracking switch": (["tracking.enabled=abc"], "tracking.enabled: must be true or false, got 'abc'"),
+    "empty experiment name": (["tracking.experiment=''"], "tracking.experiment: must be a non-empty string, got ''"),
+    "text tracking.required": (["tracking.required=yes"], "tracking.required: must be true or false, got 'yes'"),
+    "unknown top-level key": (["+colour=red"], "colour: unknown top-level key"),
+    # solver settings name their own key
+    "text PSO inertia": (["method=vtiger", "optimiser=pso", "optimiser.w=abc"], "optimiser.w: must be a number, got 'abc'"),
+    "text PSO particles": (["method=vtiger", "optimiser=pso", "optimiser.n_particles=abc"],
+                           "optimiser.n_particles: must be a whole number, got 'abc'"),
+    "one PSO particle": (["method=vtiger", "optimiser=pso", "optimiser.n_particles=1"],
+                         "optimiser.n_particles: must be at least 2, got 1"),
+    "text CMA-ES step": (["method=mvrft", "optimiser=cmaes", "optimiser.sigma0=abc"],
+                         "optimiser.sigma0: must be a number, got 'abc'"),
+    "zero CMA-ES step": (["method=mvrft", "optimiser=cmaes", "optimiser.sigma0=0"], "optimiser.sigma0: must be above 0"),
+    "text rcond": (["optimiser.rcond=abc"], "optimiser.rcond: must be a number, got 'abc'"),
+    "negative optimiser seed": (["method=mvrft", "optimiser=cmaes", "optimiser.seed=-3"],
+                                "optimiser.seed: must be a whole number >= 0, got -3"),
+    # the start point and where it came from
+    "start outside the bounds (defaults)": (["method=mvrft", "optimiser=cmaes",
+                                             "method.bounds={lb:{KP:1,KI:0,KD:0},ub:{KP:2,KI:1,KD:1}}"],
+                                            "controller.initial_params: the start point lies outside the bounds: KP = 0.6"),
+    "start outside the bounds (given)": (["method=mvrft", "optimiser=cmaes", "acquire.initial_params={KP:0.8,KI:0.3,KD:0.2}",
+                                          "method.bounds={lb:{KP:1,KI:0,KD:0},ub:{KP:2,KI:1,KD:1}}"],
+                                         "acquire.initial_params: the start point lies outside the bounds: KP = 0.8"),
+    "dead-zone start outside the bounds": (["plant=usm_load", "method=mvrft_d", "method.a0=99"],
+                                           "method.a0: the start point lies outside the bounds: a = 99"),
+    "FIR without gains in closed loop": (["controller=fir", "controller.order=0"],
+                                         "acquire.initial_params: a closed-loop experiment needs the initial controller's "
+                                         "gains, and the controller group gives none"),
+    "negative FIR order": (["controller=fir", "controller.order=-1"], "controller.order: must be a non-negative whole"),
+    # config values are data, never callables
+    "nested _target_": (["method.filter={_target_:shutil.copyfile,src:a,dst:b}"],
+                        "method.filter: a nested _target_ ('shutil.copyfile') is not allowed"),
+    "nested _target_ deeper": (["+plant.extra={inner:{_target_:os.system,command:ls}}"],
+                               "plant.extra.inner: a nested _target_ ('os.system') is not allowed"),
+    "delay not whole samples": (["plant.delay_s=0.005"], "plant.delay_s: 0.005 s is not a whole number of samples"),
 }
 
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_bad_config(run, capsys, name):
     overrides, match = CASES[name]
-    failed(run, *overrides, "data.duration=5" if "data.duration=-1" not in overrides else "seed=0", match=match,
+    filler = "seed=0" if any(o.startswith(("data.duration=", "seed=")) for o in overrides) else "data.duration=5"
+    failed(run, *overrides, filler if not any(o.startswith("seed=") for o in overrides) else "plots=false", match=match,
            capsys=capsys)
 
 
@@ -91,6 +154,12 @@ CSV_CASES = {
                                        "run 1 has a different reference from run 0"),
     "runs interleaved": ("t,r,u,y,run\n0,1,1,0,0\n0,1,1,0,1\n0.1,1,1,0.1,0\n0.1,1,1,0.1,1\n",
                          "the rows of each run must be consecutive"),
+    "one row per run": ("t,r,u,y,run\n0,1,0.5,0.1,0\n0,1,0.5,0.1,1\n0,1,0.5,0.1,2\n",
+                        "each run holds 1 sample(s)"),
+    "one sample": ("t,r,u,y\n0,1,0.5,0.1\n", "needs at least 2 samples, has 1"),
+    "overflowing value": ("t,r,u,y\n" + "".join(f"{i / 100},1,0.5,{1e308 if i == 50 else 0.1}\n" for i in range(200)),
+                          "column y row 52: 1e+308 is beyond ±1e+12"),
+    "wide layout": ("run,t0,t1,t2\n0,0.1,0.2,0.3\n1,0.1,0.2,0.3\n", "missing column(s) t, r, u, y"),
 }
 
 
@@ -118,18 +187,21 @@ def test_cli_unknown_option_and_one_line_error(tmp_path):
     res = cli("pipeline", "plant=g42", cwd=tmp_path)
     assert res.returncode != 0
     assert "plant" in res.stderr and "g42" in res.stderr
-    res = cli("pipeline", "plant=tf", "method=vrft", "plant.num=[x]", "data.duration=2", cwd=tmp_path)
-    assert res.returncode == 1
-    assert res.stderr.strip().splitlines()[-1] == "error: plant.num: expected a list of numbers, got ['x']"
+    # (that a bad value is one `error:` line at the console, exit 1: tests/test_reliability.py runs such CLIs)
 
 
 @pytest.mark.cli
 def test_cli_sweep_with_a_failing_job_exits_nonzero_and_keeps_the_others(tmp_path):
-    res = cli("pipeline", "-m", "plant=g1", "method=vrft", "plant.sample_time=0.01,-1", "data.duration=3", cwd=tmp_path)
-    assert res.returncode == 1
-    assert "plant.sample_time: must be a positive number of seconds" in res.stderr
+    """A bad value in one job (also one the schema refuses, seed=abc): that job fails alone, nothing stays RUNNING."""
+    res = cli("pipeline", "-m", "plant=g1", "method=vrft", "seed=0,abc", "data.duration=3", "plots=false", cwd=tmp_path)
+    assert res.returncode == 1 and "Traceback" not in res.stderr
+    assert "seed: must be a whole number >= 0, got 'abc'" in res.stderr
     assert "1 job(s) of the sweep failed" in res.stderr
     import json
+    import sqlite3
 
     docs = [json.loads(p.read_text()) for p in sorted(tmp_path.glob("outputs/multirun/*/*/*/summary.json"))]
-    assert [d["status"] for d in docs] == ["ok", "failed"]
+    assert sorted(d["status"] for d in docs) == ["failed", "ok"]
+    with sqlite3.connect(tmp_path / "outputs" / "mlflow.db") as con:
+        statuses = sorted(r[0] for r in con.execute("select status from runs"))
+    assert statuses == ["FAILED", "FAILED", "FINISHED"]  # job 1 and the parent

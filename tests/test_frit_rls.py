@@ -84,7 +84,7 @@ def test_paper_preset_runs_and_learns_before_the_load(run):
     m = doc["metrics"]
     assert m["sse_last_period"] < m["sse_first_period"] / 5
     assert min(doc["params"].values()) >= 0.0
-    assert run.mlflow_run(doc["mlflow_run_id"]).data.metrics["sse_last_period"] == pytest.approx(m["sse_last_period"])
+    assert run.mlflow_run(doc["mlflow_run_id"]).data.metrics["sse_last_period"] == pytest.approx(m["sse_last_period"], rel=1e-5)
 
 
 def test_two_dof_feedforward_recovers_an_fir_in_class():

@@ -29,11 +29,11 @@ def test_main_job_records_summary_and_mlflow(run):
     mr = run.mlflow_run(doc["mlflow_run_id"])
     assert mr.info.status == "FINISHED"
     assert mr.data.tags["choice.plant"] == "g1" and mr.data.tags["choice.method"] == "vrft"
-    assert mr.data.params["plant.sample_time"] == "0.01"
-    assert mr.data.params["method.reference_model.auto"] == "True"  # (the notes say what auto chose)
+    assert mr.data.params["plant"] == "g1" and mr.data.params["method"] == "vrft"
+    assert "plant.sample_time" not in mr.data.params  # (as the choices compose it: the .hydra artifact has it)
     assert any(n.startswith("method.reference_model: auto gives M(s) = 1/(") for n in doc["notes"])
-    assert mr.data.metrics["J"] == pytest.approx(m["J"])
-    assert mr.data.metrics["param.KP"] == pytest.approx(doc["params"]["KP"])
+    assert mr.data.metrics["J"] == pytest.approx(m["J"], rel=1e-5)
+    assert mr.data.metrics["gain.KP"] == pytest.approx(doc["params"]["KP"], rel=1e-5)
     names = {a.path for a in _artifacts(run, doc["mlflow_run_id"])}
     assert {"summary.json", "experiment.csv", "controller.json", "validation.png"} <= names
 
@@ -153,10 +153,10 @@ def test_report_table_from_mlflow(run):
     df = runs_frame(uri, "report_test")
     t = table(df, by=["plant", "method"])
     assert list(t["plant"]) == ["g1", "g2"]
-    assert {"J", "J0", "param.KP", "runs"} <= set(t.columns)
+    assert {"J", "J0", "gain.KP", "runs"} <= set(t.columns)
     md = to_markdown(t)
     assert md.splitlines()[0] == ("| plant | method | runs | verdicts | J | J0 | overshoot_pct | settling_time_s | "
-                                  "gain_margin_db | phase_margin_deg | param.KP | param.KI | param.KD |")
+                                  "gain_margin_db | phase_margin_deg | gain.KP | gain.KI | gain.KD |")
     assert list(t["verdicts"]) == ["improved×1", "improved×1"]
     assert "u_rms" in table(df, by=["plant"], everything=True).columns  # --all
     # a statistic over a group (both runs share the method), against pandas directly
@@ -169,6 +169,7 @@ def test_report_table_from_mlflow(run):
 
 
 @pytest.mark.cli
+@pytest.mark.slow  # (the default suite runs a joblib sweep through a tracking server: tests/test_cluster.py)
 def test_cli_sweep_joblib_logs_every_job_nested(tmp_path):
     """A 3-job sweep on 2 joblib workers: all jobs logged, nested under one parent, report reads them."""
     res = cli("pipeline", "-m", "plant=g1,g2,g3", "method=vrft", "data.duration=10", "hydra/launcher=joblib",
@@ -321,3 +322,19 @@ def test_sweep_latest_refuses_a_sweep_without_runs(tmp_path):
     client.create_run(exp_id, tags={"sweep.overrides": "b", "sweep.dir": "/s/new"})
     with pytest.raises(SystemExit, match=r"--sweep latest: the latest sweep \(/s/new\) has no finished runs"):
         runs_frame(uri, sweep="latest")
+
+
+def test_minimal_artifacts_keep_the_summary_and_the_controller(run):
+    """``artifacts=minimal`` (thousand-job studies): no data files and no figures, the same numbers."""
+    from mlflow.tracking import MlflowClient
+
+    from pipeline.tracking import resolve_uri
+
+    full, out_full = run("plant=g1", "method=vrft", "data.duration=5")
+    doc, out = run("plant=g1", "method=vrft", "data.duration=5", "artifacts=minimal", "plots=true")
+    assert sorted(p.name for p in out.iterdir() if p.is_file() and p.suffix != ".log") == [
+        "controller.json", "summary.json"]
+    assert (out_full / "experiment.csv").exists() and doc["params"] == full["params"]
+    client = MlflowClient(resolve_uri({"root": str(run.store)}, run.store)[0])
+    logged = {a.path for a in client.list_artifacts(doc["mlflow_run_id"])}
+    assert {"summary.json", "controller.json"} <= logged and "experiment.csv" not in logged

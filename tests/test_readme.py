@@ -16,8 +16,11 @@ import pytest
 
 from helpers import ROOT, Runner, cli, compose
 
-#: Commands that are not the pipeline's, run elsewhere: CI installs and runs the suite; a server.
-ELSEWHERE = ("pip ", "python -m pytest", "mlflow ui")
+#: Commands that are not the pipeline's, run elsewhere: CI installs and runs the suite; servers
+#: (tests/test_cluster.py starts ``python -m pipeline.server`` as the README shows it).
+ELSEWHERE = ("pip ", "python -m pytest", "mlflow ui", "python -m pipeline.server")
+#: Sweeps that need a cluster: composed here; tests/test_cluster.py runs a sweep through each of these launchers.
+CLUSTER = ("hydra/launcher=ray_cluster", "hydra/launcher=slurm")
 
 
 def readme_commands() -> list[list[str]]:
@@ -61,9 +64,18 @@ def test_readme_single_run(store, tmp_path, command):
 @pytest.mark.parametrize("command", SWEEPS, ids=lambda c: " ".join(c[3:])[:70])
 def test_readme_sweep_composes(command):
     """The first job of each sweep composes (the whole sweep runs in the slow suite)."""
-    overrides = [o.split("=", 1)[0] + "=" + o.split("=", 1)[1].split(",")[0] if "," in o and "{" not in o
-                 and "[" not in o else o for o in command[3:] if o != "-m" and not o.startswith("hydra")]
+    overrides = [first_job(o) for o in command[3:] if o != "-m" and not o.startswith("hydra")]
     assert compose(overrides)
+
+
+def first_job(override: str) -> str:
+    """The first value of a swept override: ``seed=0,1`` and ``seed=range(16)`` give ``seed=0``."""
+    key, _, value = override.partition("=")
+    if m := re.fullmatch(r"range\((\d+)(?:,.*)?\)", value):
+        return f"{key}={m.group(1) if ',' in value else 0}"
+    if "," in value and "{" not in value and "[" not in value:
+        return f"{key}={value.split(',')[0]}"
+    return override
 
 
 @pytest.mark.slow
@@ -71,9 +83,9 @@ def test_readme_sweep_composes(command):
 def test_readme_sweeps_and_reports_run_as_written(tmp_path):
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     for command in COMMANDS:
-        if command in SINGLE:
+        if command in SINGLE or any(c in command for c in CLUSTER):
             continue
         res = cli(*command[2:], cwd=tmp_path, timeout=1800)
         assert res.returncode == 0, (" ".join(command), res.stderr[-2000:])
         if command[2] == "pipeline.report":
-            assert "|" in res.stdout, " ".join(command)
+            assert ("workflowType=machine_learning" if "--ui" in command else "|") in res.stdout, " ".join(command)

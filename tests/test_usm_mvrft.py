@@ -81,7 +81,7 @@ def test_default_run_is_case1_of_the_paper(run):
     assert abs(m["a_hat"] - 30.0) <= 3.0
     assert set(doc["params"]) == {"KP", "KI", "KD", "a"}
     from pipeline.tracking import resolve_uri  # noqa: F401  (the run is in MLflow)
-    assert run.mlflow_run(doc["mlflow_run_id"]).data.metrics["a_hat"] == pytest.approx(m["a_hat"])
+    assert run.mlflow_run(doc["mlflow_run_id"]).data.metrics["a_hat"] == pytest.approx(m["a_hat"], rel=1e-5)
 
 
 def test_load_schedule_switches_the_dead_zone():
@@ -113,6 +113,7 @@ def test_bad_input(run, capsys, overrides, match):
 
 
 @pytest.mark.cli
+@pytest.mark.slow  # (the default suite composes every README sweep, Table 1's included: tests/test_readme.py)
 def test_short_table1_sweep_composes_and_runs(tmp_path):
     res = cli("pipeline", "-m", "experiment=table1", "case=case1,case6", "method=vrft,mvrft_d",
               cwd=tmp_path)

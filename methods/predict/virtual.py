@@ -79,10 +79,17 @@ def _predict(vt: "VTiger", data: Experiment, result: "TuningResult", sigma: floa
 
 
 def _figures(vt: "VTiger", data: Experiment, result: "TuningResult", sigma: float) -> dict[str, float]:
+    import logging
+
+    quiet = logging.getLogger("methods.vtiger.method")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)  # (the data's warnings were said once, for the point itself)
     try:
         return dict(_predict(vt, data, result, sigma).figures)
     except Exception:  # noqa: BLE001 - a replica that fails counts as none
         return {}
+    finally:
+        quiet.setLevel(level)
 
 
 def response_prediction(model: "VirtualModel", ev: Mapping[str, np.ndarray]) -> "Prediction":

@@ -1,0 +1,104 @@
+"""The MLflow UI as a user sees it, in a real browser: a small sweep (through joblib) into the
+session's fresh tracking server on 127.0.0.1 (``python -m pipeline.server``, which serves the UI as
+``mlflow ui`` does), and Playwright driving the system's Chromium (headless; no downloaded browser).
+Screenshots go to ``$DDTUNE_TEST_ARTIFACTS`` (default ``outputs/test-artifacts/browser``)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from helpers import ROOT, check_sweep, children, cli, parent_of
+
+pytestmark = [pytest.mark.cli, pytest.mark.browser, pytest.mark.xdist_group("browser")]  # (one sweep, one page)
+sync_api = pytest.importorskip("playwright.sync_api")
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+if CHROMIUM is None:
+    pytest.skip("no system Chromium (apt install chromium)", allow_module_level=True)
+
+SWEEP = ("-m", "plant=g1,g2", "method=vrft,frit", "data.duration=20", "plots=false")
+JOB_NAME = re.compile(r"^(vrft|frit) · (g1|g2)$")
+
+
+def shots() -> Path:
+    folder = Path(os.environ.get("DDTUNE_TEST_ARTIFACTS", ROOT / "outputs" / "test-artifacts")) / "browser"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def ui(tracking_server, tmp_path_factory):
+    """A 4-job sweep (plant × method) through joblib on 2 workers into the session's tracking server
+    (a store of this session), checked as every launcher's sweep is: (server URL, the sweep's folder)."""
+    cwd = tmp_path_factory.mktemp("ui")
+    res = cli("pipeline", *SWEEP, "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", cwd=cwd,
+              env={"MLFLOW_TRACKING_URI": tracking_server})
+    check_sweep(res, cwd, tracking_server, jobs=4)
+    assert f"MLflow sweep: {tracking_server}/#/experiments/" in res.stdout
+    (sweep_dir,) = list(cwd.glob("outputs/multirun/*/*"))
+    return tracking_server, sweep_dir, cwd
+
+
+@pytest.fixture(scope="module")
+def page(ui):
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
+        yield browser.new_page(viewport={"width": 1600, "height": 1000})
+        browser.close()
+
+
+def sweep_page(ui) -> str:
+    """The URL ``python -m pipeline.report --ui`` prints: the classic runs view of the sweep's jobs."""
+    url, _, cwd = ui
+    res = cli("pipeline.report", "--ui", "--uri", url, cwd=cwd)
+    assert res.returncode == 0, res.stderr[-2000:]
+    link = res.stdout.strip().splitlines()[-1]
+    assert link.startswith(f"{url}/#/experiments/") and "workflowType=machine_learning&searchFilter=" in link
+    return link
+
+
+def test_grouping_by_method_gives_one_group_per_method_with_unique_job_names(ui, page):
+    page.goto(sweep_page(ui))
+    page.get_by_text("sweep: plant × method, 4 jobs").first.wait_for(timeout=60000)
+    page.screenshot(path=str(shots() / "runs.png"))
+    page.get_by_role("button", name="Group by").click()
+    page.get_by_text("method", exact=True).first.click()
+    page.keyboard.press("Escape")
+    page.get_by_text("Group: vrft").first.wait_for(timeout=30000)
+    page.screenshot(path=str(shots() / "grouped_by_method.png"))
+    text = page.inner_text("body")
+    assert re.findall(r"Group: (\w+)", text) == ["frit", "vrft"] or sorted(re.findall(r"Group: (\w+)", text)) == [
+        "frit", "vrft"]
+    names = [line.strip() for line in text.splitlines() if JOB_NAME.match(line.strip())]
+    assert sorted(names) == ["frit · g1", "frit · g2", "vrft · g1", "vrft · g2"]  # unique, plant and method in each
+
+
+def test_every_job_shows_its_figures_and_gains_and_the_parent_its_table(ui, page):
+    url, sweep_dir, _ = ui
+    parent = parent_of(url, sweep_dir)
+    exp = parent.info.experiment_id
+    _, jobs = children(url, parent.info.run_id)
+    assert len(jobs) == 4
+    for run in jobs:
+        page.goto(f"{url}/#/experiments/{exp}/runs/{run.info.run_id}")
+        page.get_by_text(run.info.run_name).first.wait_for(timeout=60000)
+        page.get_by_text("gain.KP").first.wait_for(timeout=30000)
+        text = page.inner_text("body")
+        for metric in ("J", "J_criterion", "J_track", "overshoot_pct", "settling_time_s", "gain.KP", "gain.KI",
+                       "gain.KD"):
+            assert re.search(rf"(^|\n){re.escape(metric)}\s", text), (run.info.run_name, metric)
+        assert "improved" in text  # its one-line description
+    page.screenshot(path=str(shots() / "job.png"), full_page=True)
+    page.goto(f"{url}/#/experiments/{exp}/runs/{parent.info.run_id}")
+    page.get_by_text(parent.info.run_name).first.wait_for(timeout=60000)
+    page.get_by_text("failed jobs: 0").first.wait_for(timeout=30000)
+    text = page.inner_text("body")
+    page.screenshot(path=str(shots() / "parent.png"), full_page=True)
+    assert "python -m pipeline -m plant=g1,g2 method=vrft,frit" in text
+    for row in ("0_method=vrft,plant=g1", "3_method=frit,plant=g2"):  # the sweep's table, rendered
+        assert row in text, row
+    assert "best_J" in text and "mean_J.vrft" in text

@@ -1,0 +1,318 @@
+"""No run lost, no run stuck: store races, tracking-server faults, interruptions, unwritable places."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from helpers import ROOT, cli, wait_for
+
+QUICK = ("plant=g1", "method=vrft", "data.duration=5", "plots=false")
+#: A job long enough to interrupt: V-Tiger's swarm for a few seconds.
+LONG = ("plant=g1", "method=vtiger", "data.duration=60", "optimiser.iters=4000", "plots=false")
+
+
+def launch(*args: str, cwd: Path, env: dict | None = None) -> subprocess.Popen:
+    full = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    full.update(env or {})
+    return subprocess.Popen([sys.executable, "-m", "pipeline", *args], cwd=cwd, env=full, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def runs(db: Path) -> list[tuple[str, str]]:
+    """(status, run name) of every run in an embedded store."""
+    with sqlite3.connect(db) as con:
+        return con.execute("select status, name from runs").fetchall()
+
+
+def tables(db: Path) -> set[str]:
+    with sqlite3.connect(db) as con:
+        return {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
+
+
+# -- the store: created once, under a lock ---------------------------------------------------------------
+@pytest.mark.cli
+@pytest.mark.parametrize("n", [pytest.param(2, marks=pytest.mark.slow), 4])
+def test_simultaneous_launches_into_a_new_store_are_all_tracked(tmp_path, n):
+    procs = [launch(*QUICK, f"seed={i}", f"hydra.run.dir=run{i}", cwd=tmp_path) for i in range(n)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    for p, (_, err) in zip(procs, outs):
+        assert p.returncode == 0, err[-2000:]
+        assert "tracking unavailable" not in err and "not tracked" not in err, err[-2000:]
+    db = tmp_path / "outputs" / "mlflow.db"
+    assert not any(t.startswith("_alembic_tmp_") for t in tables(db))
+    assert sorted(s for s, _ in runs(db)) == ["FINISHED"] * n
+    for i in range(n):
+        assert json.loads((tmp_path / f"run{i}" / "summary.json").read_text())["mlflow_run_id"]
+
+
+def test_a_half_created_store_is_created_again_and_one_with_runs_refused(tmp_path):
+    from pipeline.tracking import TrackingError, ensure_experiment
+
+    db = tmp_path / "mlflow.db"
+    with sqlite3.connect(db) as con:  # what an interrupted migration leaves behind
+        con.execute("create table _alembic_tmp_tags (key text)")
+    ensure_experiment(f"sqlite:///{db}", "ddtune", None)
+    assert "experiments" in tables(db) and not any(t.startswith("_alembic_tmp_") for t in tables(db))
+    with sqlite3.connect(db) as con:
+        con.execute("create table _alembic_tmp_runs (x text)")
+        con.execute("insert into runs (run_uuid, experiment_id, status, lifecycle_stage) values ('a', 1, 'FINISHED', "
+                    "'active')")
+    with pytest.raises(TrackingError, match="left half-migrated .* holds 1 runs: back it up, then run `mlflow db "
+                                            "upgrade"):
+        ensure_experiment(f"sqlite:///{db}", "ddtune", None)
+
+
+def test_report_on_a_broken_store_is_one_line(tmp_path, capsys):
+    from pipeline.report import main
+
+    db = tmp_path / "mlflow.db"
+    db.write_text("not a database")
+    with pytest.raises(SystemExit) as exc:
+        main(["--uri", f"sqlite:///{db}"])
+    assert str(exc.value.code).startswith("error: the MLflow store sqlite:///") and "\n" not in str(exc.value.code)
+    with pytest.raises(SystemExit) as exc:
+        main(["--uri", f"sqlite:///{tmp_path / 'none.db'}"])
+    assert str(exc.value.code).startswith("error: no MLflow store at")
+
+
+# -- a tracking server that is down ----------------------------------------------------------------------
+class BlackHole:
+    """A TCP server on 127.0.0.1 that accepts connections and never answers (a hung server)."""
+
+    def __init__(self):
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(64)
+        self.port = self.sock.getsockname()[1]
+        self.conns = []
+        self.thread = threading.Thread(target=self._accept, daemon=True)
+        self.thread.start()
+
+    def _accept(self):
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            self.conns.append(conn)
+
+    def close(self):
+        self.sock.close()
+        for c in self.conns:
+            c.close()
+
+
+@pytest.fixture
+def hung_server():
+    server = BlackHole()
+    yield f"http://127.0.0.1:{server.port}"
+    server.close()
+
+
+def test_a_hung_server_costs_seconds_and_the_result_is_kept(run, capsys, hung_server, monkeypatch):
+    for key in ("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "MLFLOW_HTTP_REQUEST_TIMEOUT", "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR"):
+        monkeypatch.delenv(key, raising=False)
+    t0 = time.perf_counter()
+    doc, out = run(*QUICK, f"tracking.uri={hung_server}")
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 15, elapsed
+    assert doc["status"] == "ok" and doc["mlflow_run_id"] is None
+    assert any(n.startswith(f"not tracked: the tracking server {hung_server} does not answer") for n in doc["notes"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("warning: not tracked: the tracking server") and str(out) in err[-1]
+
+
+def test_tracking_required_makes_an_untracked_job_exit_1(run, capsys, hung_server):
+    doc, out = run(*QUICK, f"tracking.uri={hung_server}", "tracking.required=true", expect_fail=True)
+    assert doc["status"] == "ok" and (out / "summary.json").exists()  # (the result is kept)
+    assert capsys.readouterr().err.strip().splitlines()[-1].startswith("error: not tracked: the tracking server")
+
+
+@pytest.mark.cli
+def test_a_sweep_with_the_server_down_runs_untracked_after_one_check(tmp_path):
+    closed = socket.socket()
+    closed.bind(("127.0.0.1", 0))
+    port = closed.getsockname()[1]
+    closed.close()  # nothing listens: refused
+    res = cli("pipeline", "-m", *QUICK, "seed=0,1,2", cwd=tmp_path, env={"MLFLOW_TRACKING_URI": f"http://127.0.0.1:{port}"})
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stderr.count("warning: not tracked: the tracking server") >= 1
+    docs = [json.loads(p.read_text()) for p in tmp_path.glob("outputs/multirun/*/*/*/summary.json")]
+    assert len(docs) == 3 and all(d["status"] == "ok" and d["mlflow_run_id"] is None for d in docs)
+    res = cli("pipeline", *QUICK, "tracking.required=true", cwd=tmp_path,
+              env={"MLFLOW_TRACKING_URI": f"http://127.0.0.1:{port}"})
+    assert res.returncode == 1 and res.stderr.strip().splitlines()[-1].startswith("error: tracking.required: the "
+                                                                                  "tracking server")
+
+
+@pytest.mark.cli
+@pytest.mark.slow
+def test_a_server_stopped_mid_sweep_loses_no_summary(tmp_path):
+    port = socket.socket()
+    port.bind(("127.0.0.1", 0))
+    number = port.getsockname()[1]
+    port.close()
+    server = subprocess.Popen([sys.executable, "-m", "mlflow", "server", "--backend-store-uri",
+                               f"sqlite:///{tmp_path / 'server.db'}", "--default-artifact-root",
+                               str(tmp_path / "art"), "--host", "127.0.0.1", "--port", str(number), "--workers", "1"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                              env={**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"})
+    uri = f"http://127.0.0.1:{number}"
+    try:
+        import urllib.request
+
+        assert wait_for(lambda: _answers(urllib.request, uri), timeout=90), "the server did not start"
+        sweep = launch("-m", *LONG[:-2], "optimiser.iters=1500", "plots=false", "seed=0,1,2,3", cwd=tmp_path,
+                       env={"MLFLOW_TRACKING_URI": uri})
+        assert wait_for(lambda: len(list(tmp_path.glob("outputs/multirun/*/*/*/summary.json"))) >= 1, timeout=120)
+        os.killpg(server.pid, signal.SIGKILL)
+        t0 = time.monotonic()
+        _, err = sweep.communicate(timeout=300)
+        assert time.monotonic() - t0 < 4 * 15 + 30, err[-2000:]
+    finally:
+        if server.poll() is None:
+            os.killpg(server.pid, signal.SIGKILL)
+    docs = [json.loads(p.read_text()) for p in sorted(tmp_path.glob("outputs/multirun/*/*/*/summary.json"))]
+    assert len(docs) == 4 and all(d["status"] == "ok" for d in docs), err[-2000:]
+    tracked = [bool(d["mlflow_run_id"]) and not any("not tracked" in n for n in d["notes"]) for d in docs]
+    assert tracked[0] and not all(tracked), [(d["mlflow_run_id"], d["notes"]) for d in docs]
+
+
+def _answers(urllib_request, uri: str) -> bool:
+    try:
+        with urllib_request.urlopen(uri + "/health", timeout=1) as reply:
+            return reply.status == 200
+    except Exception:  # noqa: BLE001
+        return False
+
+
+# -- interruptions ---------------------------------------------------------------------------------------
+def _started(folder: Path) -> bool:
+    log = folder / "pipeline.log"
+    return log.exists() and "acquire:" in log.read_text()
+
+
+@pytest.mark.cli
+@pytest.mark.parametrize("sig", [signal.SIGTERM, pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
+def test_an_interrupted_run_is_killed_not_running(tmp_path, sig):
+    proc = launch(*LONG, "hydra.run.dir=job", cwd=tmp_path)
+    assert wait_for(lambda: _started(tmp_path / "job"), timeout=120), proc.stderr.read()[-2000:]
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-2000:]
+    assert err.strip().splitlines()[-1].startswith("error: interrupted (SIGINT or SIGTERM)")
+    doc = json.loads((tmp_path / "job" / "summary.json").read_text())
+    assert doc["status"] == "killed" and doc["error"].startswith("interrupted")
+    from mlflow.tracking import MlflowClient
+
+    run = MlflowClient(f"sqlite:///{tmp_path / 'outputs' / 'mlflow.db'}").get_run(doc["mlflow_run_id"])
+    assert run.info.status == "KILLED" and run.data.params["method"] == "vtiger"
+
+
+@pytest.mark.cli
+def test_a_run_killed_hard_is_closed_at_the_next_launch_and_left_out_of_reports(tmp_path):
+    proc = launch(*LONG, "hydra.run.dir=job", cwd=tmp_path)
+    assert wait_for(lambda: _started(tmp_path / "job"), timeout=120)
+    proc.kill()
+    proc.communicate(timeout=30)
+    db = tmp_path / "outputs" / "mlflow.db"
+    assert [s for s, _ in runs(db)] == ["RUNNING"]
+    res = cli("pipeline", *QUICK, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "closed 1 run(s) left RUNNING by a process that was killed" in res.stdout + res.stderr
+    assert sorted(s for s, _ in runs(db)) == ["FINISHED", "KILLED"]
+    rep = cli("pipeline.report", cwd=tmp_path)
+    assert rep.returncode == 0 and "left out: 1 killed run(s)" in rep.stderr
+    rep = cli("pipeline.report", "--include-failed", cwd=tmp_path)
+    assert "killed×1" in rep.stdout
+
+
+@pytest.mark.cli
+def test_an_interrupted_sweep_marks_its_parent_and_running_job_killed(tmp_path):
+    proc = launch("-m", *LONG, "seed=0,1,2", cwd=tmp_path)
+    assert wait_for(lambda: any(_started(p) for p in tmp_path.glob("outputs/multirun/*/*/0_*")), timeout=120)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-2000:]
+    statuses = sorted(s for s, _ in runs(tmp_path / "outputs" / "mlflow.db"))
+    assert statuses == ["KILLED", "KILLED"]  # the parent and job 0; jobs 1 and 2 never started
+    docs = [json.loads(p.read_text()) for p in tmp_path.glob("outputs/multirun/*/*/*/summary.json")]
+    assert [d["status"] for d in docs] == ["killed"]
+
+
+# -- places that cannot be written -----------------------------------------------------------------------
+@pytest.mark.cli
+def test_an_output_folder_that_cannot_be_created_is_one_line(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    res = cli("pipeline", *QUICK, "hydra.run.dir=afile/run", cwd=tmp_path)
+    assert res.returncode == 1
+    assert res.stderr.strip().splitlines()[-1] == (f"error: hydra.run.dir: {tmp_path / 'afile'} is a file, so "
+                                                   f"afile/run cannot be created")
+    assert "Traceback" not in res.stderr
+
+
+@pytest.mark.cli
+def test_a_sweep_folder_that_cannot_be_created_leaves_no_run(tmp_path):
+    (tmp_path / "afile").write_text("")
+    res = cli("pipeline", "-m", *QUICK, "seed=0,1", "hydra.sweep.dir=afile/sweep", cwd=tmp_path)
+    assert res.returncode == 1
+    assert res.stderr.strip().splitlines()[-1] == (f"error: hydra.sweep.dir: {tmp_path / 'afile'} is a file, so "
+                                                   f"afile/sweep cannot be created")
+    db = tmp_path / "outputs" / "mlflow.db"
+    assert not db.exists() or "RUNNING" not in {s for s, _ in runs(db)}
+
+
+def test_a_full_disk_fails_the_run_in_one_line(run, capsys, tmp_path):
+    """summary.json cannot be written: exit 1, one line, no .tmp left, the MLflow run FAILED."""
+    mount = tmp_path / "tiny"
+    mount.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tiny tmpfs here")
+    try:
+        (mount / "job").mkdir()
+        with open(mount / "filler", "wb", buffering=0) as fh:  # fill it to the last byte
+            try:
+                while True:
+                    fh.write(b"\0" * 512)
+            except OSError:
+                pass
+        doc, _ = run(*QUICK, expect_fail=True, out_dir=mount / "job")
+        assert doc is None
+        line = capsys.readouterr().err.strip().splitlines()[-1]
+        assert line.startswith(f"error: could not write the results to {mount / 'job'}: No space left on device")
+        assert not list((mount / "job").glob("*.tmp"))
+    finally:
+        subprocess.run(["umount", str(mount)], capture_output=True)
+
+
+def test_nested_targets_are_refused_before_anything_runs(run, capsys, tmp_path):
+    src, dst = tmp_path / "src.txt", tmp_path / "dst.txt"
+    src.write_text("secret")
+    doc, _ = run(*QUICK, f"method.filter={{_target_: shutil.copyfile, src: {src}, dst: {dst}}}", expect_fail=True)
+    assert doc["error"] == ("method.filter: a nested _target_ ('shutil.copyfile') is not allowed: config values are "
+                            "data, not objects to instantiate")
+    assert not dst.exists()
+
+
+def test_frit_accepts_a_reference_model_it_never_inverts(run):
+    doc, _ = run("plant=g1", "method=frit", "data.duration=20")
+    assert doc["status"] == "ok", doc["error"]
+
+
+def test_the_readme_names_every_fault():
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Failure behaviour", 1)[1].split("\n## ", 1)[0]
+    for fault in ("simultaneous", "server", "SIGTERM", "kill -9", "full", "tracking.required", "KILLED"):
+        assert fault in section, fault
