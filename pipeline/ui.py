@@ -66,16 +66,17 @@ def sweep_name(axes: Mapping[str, list[str]], size: int, preset: str | None = No
     return f"{head}: {keys}, {size} job{'s' if size != 1 else ''}"[:250]
 
 
-def short_params(choices: Mapping[str, Any], values: Mapping[str, str], defaults: Mapping[str, str] | None) -> dict:
+def short_params(choices: Mapping[str, Any], values: Mapping[str, str], defaults: Mapping[str, str] | None,
+                 typed: tuple[str, ...] = ()) -> dict:
     """The choices as short params, then each flattened config value that differs from the composed
-    defaults of these choices (all of them when the defaults are unknown), without ``_target_``
-    paths, ``None`` values or tracking settings."""
+    defaults of these choices (all of them when the defaults are unknown) or that was typed (a key
+    in ``typed`` or under one), without ``_target_`` paths, ``None`` values or tracking settings."""
     out = {k: str(choices[k]) for k in CHOICE_PARAMS if choices.get(k) not in (None, "")}
     for key, value in values.items():
         if (key.endswith("_target_") or value in ("None", "null") or key.startswith(("tracking.", "hydra."))
                 or key in out):
             continue
-        if defaults is None or defaults.get(key) != value:
+        if defaults is None or defaults.get(key) != value or any(key == t or key.startswith(t + ".") for t in typed):
             out[key] = value
     return out
 
@@ -146,7 +147,14 @@ def job_params(cfg: "DictConfig", choices: dict) -> dict[str, str]:
     if key not in _DEFAULTS:  # (one composition per worker and set of choices: a seed sweep composes once)
         defaults = composed_defaults(choices)
         _DEFAULTS[key] = None if defaults is None else values(defaults)
-    return short_params(choices, values(cfg), _DEFAULTS[key])
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        typed = tuple(k for k in (str(o).split("=", 1)[0].lstrip("+~") for o in HydraConfig.get().overrides.task
+                                  if "=" in str(o)) if k not in choices and "@" not in k)  # (values, not groups)
+    except Exception:  # noqa: BLE001 - outside a Hydra job: the differences alone
+        typed = ()
+    return short_params(choices, values(cfg), _DEFAULTS[key], typed)
 
 
 #: The flattened defaults of each set of group choices this process has composed.

@@ -30,7 +30,7 @@ def test_main_job_records_summary_and_mlflow(run):
     assert mr.info.status == "FINISHED"
     assert mr.data.tags["choice.plant"] == "g1" and mr.data.tags["choice.method"] == "vrft"
     assert mr.data.params["plant"] == "g1" and mr.data.params["method"] == "vrft"
-    assert "plant.sample_time" not in mr.data.params  # (as the choices compose it: the .hydra artifact has it)
+    assert "plant.discretisation" not in mr.data.params  # (as the choices compose it: the .hydra artifact has it)
     assert any(n.startswith("method.reference_model: auto gives M(s) = 1/(") for n in doc["notes"])
     assert mr.data.metrics["J"] == pytest.approx(m["J"], rel=1e-5)
     assert mr.data.metrics["gain.KP"] == pytest.approx(doc["params"]["KP"], rel=1e-5)

@@ -35,6 +35,8 @@ def test_short_params_leave_out_targets_nones_tracking_and_defaults():
     defaults = {**values, "plant.noise_std": "0.0"}
     out = ui.short_params({"method": "vrft", "plant": "g1", "data": "step"}, values, defaults)
     assert out == {"method": "vrft", "plant": "g1", "data": "step", "plant.noise_std": "0.01"}
+    typed = ui.short_params({"method": "vrft"}, values, defaults, typed=("seed", "method"))  # (typed, as the default)
+    assert typed["seed"] == "0" and typed["method.filter"] == "m1m" and "method._target_" not in typed
 
 
 def test_rounding_keeps_the_significant_digits():
@@ -53,7 +55,7 @@ def test_a_run_carries_names_params_metrics_description_provenance_and_its_data(
         "method": "vrft", "plant": "g1", "data": "step", "controller": "pid", "optimiser": "least_squares"}
     assert params["plant.noise_std"] == "0.001"
     assert not [k for k, v in params.items() if k.endswith("_target_") or v == "None" or k.startswith("tracking.")]
-    assert len(params) < 20  # (the choices and what differs from their defaults, not the whole config)
+    assert "method.filter" not in params and "controller.form" not in params  # (untyped, as composed: not logged)
     m = mr.data.metrics
     assert m["gain.KP"] == pytest.approx(doc["params"]["KP"], rel=1e-5)
     assert m["J_criterion"] == pytest.approx(doc["metrics"]["J_V"], rel=1e-5)
