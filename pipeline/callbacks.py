@@ -110,6 +110,7 @@ class PipelineCallback(Callback):
         self._setup(config)
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        axes: dict[str, list[str]] = {}
         try:
             axes = sweep_axes(config)
             os.environ[SIZE_ENV] = str(sweep_size(axes))
@@ -129,7 +130,6 @@ class PipelineCallback(Callback):
         try:
             # the overrides as typed: interpolations in them (${hydra:job.num}) belong to the jobs
             overrides = [str(o) for o in OmegaConf.to_container(config.hydra.overrides.task, resolve=False)]
-            axes = sweep_axes(config)
             choices = config.hydra.runtime.choices
             self._command = "python -m pipeline -m " + " ".join(overrides)
             client = _client(uri)

@@ -138,7 +138,9 @@ def log_run(tracker: "Tracker", doc: Mapping[str, Any], job: "JobState", files: 
                       **({"criterion": result.criterion or criterion} if result is not None else {}),
                       "mlflow.note.content": ui.job_description(doc)})
     experiment = next((p for p in files if p.name == "experiment.csv"), None)
-    if experiment is not None:
-        tracker.log_dataset(experiment, doc.get("data"))
+    if experiment is not None and job.raw is not None:
+        from pipeline.recorded import to_frame
+
+        tracker.log_dataset(to_frame(job.raw), experiment, doc.get("data"))
     tracker.log_artifacts(files, out_dir)
     tracker.finish(ok=error is None, status="KILLED" if doc["status"] == "killed" else None)

@@ -271,16 +271,14 @@ class Tracker:
         for i in range(0, len(items), 1000):
             _retry(lambda: self.client.log_batch(self.run_id, metrics=items[i:i + 1000]))
 
-    def log_dataset(self, csv: Path, name: str | None = None) -> None:
-        """The experiment's data as the run's input dataset (name, digest and source), so the UI's
-        Datasets column shows which runs were tuned on the same data."""
-        import mlflow.data
-        import pandas as pd
-        from mlflow.entities import DatasetInput, InputTag
-
+    def log_dataset(self, frame: "pd.DataFrame", csv: Path, name: str | None = None) -> None:
+        """The experiment's data (``frame``, written to ``csv``) as the run's input dataset (name,
+        digest and source), so the UI's Datasets column shows which runs were tuned on the same data."""
         import warnings
 
-        frame = pd.read_csv(csv)
+        import mlflow.data
+        from mlflow.entities import DatasetInput, InputTag
+
         with warnings.catch_warnings():  # (MLflow's hints on integer columns and on the source's kind)
             warnings.simplefilter("ignore")
             dataset = mlflow.data.from_pandas(frame, source=str(csv.resolve()), name=f"{name or 'experiment'} data")
