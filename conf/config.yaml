@@ -62,4 +62,4 @@ hydra:
     subdir: ${hydra.job.num}_${ddtune.job_dirname:${hydra.job.override_dirname}}
   callbacks:
     pipeline:
-      _target_: pipeline.callbacks.PipelineCallback
+      _target_: pipeline.tracking.callbacks.PipelineCallback

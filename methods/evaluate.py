@@ -7,15 +7,19 @@ tuned ones. Every parameter is fixed (lb = ub): no solver searches anything.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
-from methods.base import LoopController, OfflineMethod, ReferenceModelMixin, TuningResult
+from methods.base import OfflineMethod, ReferenceModelMixin
+from methods.core import checks
 from methods.core.bounds import Bounds
 from methods.core.deadzone import DeadZoneCompensator
 from methods.core.errors import ConfigError
 from methods.core.problem import Problem
+from methods.core.results import LoopController, TuningResult
 
 
 class Evaluate(ReferenceModelMixin, OfflineMethod):
@@ -32,14 +36,13 @@ class Evaluate(ReferenceModelMixin, OfflineMethod):
     """
 
     name = "none"
+    criterion = ""
 
     def __init__(self, reference_model: Mapping[str, Any] | None, params: Mapping[str, float] | None = None,
                  compensator_a: float | None = None):
         self.params = None if params is None else dict(params)
         self.reference_model = reference_model
-        if compensator_a is not None and not float(compensator_a) >= 0:
-            raise ConfigError("compensator_a", f"must be a non-negative dead zone in degrees, got {compensator_a!r}")
-        self.compensator_a = None if compensator_a is None else float(compensator_a)
+        self.compensator_a = checks.optional(checks.nonnegative, compensator_a, "compensator_a", unit="degrees")
 
     def reference_tf(self, ts):
         return None if self.reference_model is None else super().reference_tf(ts)
@@ -52,13 +55,11 @@ class Evaluate(ReferenceModelMixin, OfflineMethod):
         else:
             raise ConfigError("method.params", "method=none evaluates given gains: set method.params (or the "
                                                "initial controller's gains)")
-        return Problem(self.name, controller.names, theta, bounds=Bounds(theta, theta), context=controller)
+        return Problem(self.name, controller.names, theta, bounds=Bounds(theta, theta), controller=controller)
 
     def result(self, problem, solution) -> TuningResult:
-        controller = problem.context
-        theta = np.asarray(solution.x, dtype=float)
         comp = DeadZoneCompensator(self.compensator_a) if self.compensator_a else None
-        return TuningResult(method=self.name, controller=controller, theta=theta, names=controller.names,
-                            loop=LoopController(controller.tf(theta), compensator=comp), cost=float("nan"),
-                            history=np.zeros(0), n_evals=0, criterion="",
+        x = problem.controller.tf(solution.x)
+        result = self.tuned(problem, solution, loop=LoopController(x, compensator=comp), cost=float("nan"),
                             notes=("method=none: the given gains, not tuned",))
+        return replace(result, history=np.zeros(0), n_evals=0)

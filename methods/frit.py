@@ -21,16 +21,17 @@ controller is the PID followed by D̂_a.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
-from methods.base import LoopController, TuningResult
 from methods.core.bounds import Bounds
 from methods.core.controllers import LinearController
 from methods.core.errors import DataError
 from methods.core.problem import PENALTY, Problem, Regression
-from methods.mvrft import CriterionMethod, Signals
+from methods.core.results import TuningResult
+from methods.criterion import CriterionMethod, Signals
 
 
 class FRIT(CriterionMethod):
@@ -93,6 +94,7 @@ class FRITLS(FRIT):
     """FRIT in its least-squares form, eq (1): minimise Σ (C(θ)(1 − M)y₀ − M u₀)²."""
 
     name = "frit_ls"
+    criterion = "J_hat = sum((C (1 - M) y0 - M u0)^2)"
 
     def regression(self, data, controller: LinearController) -> Regression:
         m = self.reference(data.ts).tf
@@ -104,12 +106,8 @@ class FRITLS(FRIT):
         bounds = Bounds.from_config(self.bounds, controller.names, key="method.bounds") if self.bounds is not None \
             else controller.bounds
         return Problem(self.name, controller.names, np.asarray(theta0, dtype=float), bounds=bounds,
-                       regression=self.regression(data, controller), context=controller)
+                       regression=self.regression(data, controller), controller=controller)
 
     def result(self, problem, solution) -> TuningResult:
-        controller = problem.context
-        theta = np.asarray(solution.x, dtype=float)
-        j_hat = float(solution.cost * problem.regression.target.size)
-        return TuningResult(method=self.name, controller=controller, theta=theta, names=controller.names,
-                            loop=LoopController(controller.tf(theta)), cost=j_hat, history=solution.history,
-                            n_evals=solution.n_evals, metrics={"J_hat": j_hat}, criterion="J_hat = sum((C (1 - M) y0 - M u0)^2)", extras={"message": solution.message})
+        j_hat = float(solution.cost * problem.regression.target.size)  # Ĵ is a sum, the solver's cost a mean
+        return self.tuned(problem, solution, cost=j_hat, metrics={"J_hat": j_hat})

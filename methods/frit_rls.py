@@ -23,15 +23,18 @@ dead-zone-aware regressor for a loop without compensator.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
-from methods.base import LoopController, OnlineMethod, OnlineRun, OnlineTrace, ReferenceModelMixin, TuningResult
+from methods.base import OnlineMethod, OnlineRun, ReferenceModelMixin
+from methods.core import checks
 from methods.core.controllers import LinearController
 from methods.core.deadzone import DeadZoneCompensator
 from methods.core.errors import ConfigError
+from methods.core.results import LoopController, OnlineTrace, TuningResult
 from methods.core.transfer import DiscreteTF, FilterState
 
 
@@ -46,10 +49,8 @@ class RLS:
     """
 
     def __init__(self, theta0: np.ndarray, gamma: float, lam: float):
-        if not 0 < lam <= 1:
-            raise ConfigError("lam", f"forgetting factor must lie in (0, 1], got {lam}")
-        if not gamma > 0:
-            raise ConfigError("gamma", f"P(0) = gamma I needs gamma > 0, got {gamma}")
+        checks.number(lam, "lam", 0, 1, open_low=True)  # the forgetting factor λ ∈ (0, 1]
+        checks.positive(gamma, "gamma")  # P(0) = γI
         n = len(theta0)
         self.theta = [float(v) for v in theta0]
         self.p = [[float(gamma) if i == j else 0.0 for j in range(n)] for i in range(n)]
@@ -175,17 +176,6 @@ def period_sse(t: np.ndarray, y: np.ndarray, y_target: np.ndarray, period_s: flo
     return np.bincount(idx, weights=(y - y_target) ** 2)
 
 
-def _check_rates(gamma: float, lam: float, alpha: float, period_s: float) -> None:
-    if not 0 < lam <= 1:
-        raise ConfigError("lam", f"forgetting factor must lie in (0, 1], got {lam}")
-    if not 0 < alpha <= 1:
-        raise ConfigError("alpha", f"smoothing factor must lie in (0, 1], got {alpha}")
-    if not gamma > 0:
-        raise ConfigError("gamma", f"P(0) = gamma I needs gamma > 0, got {gamma}")
-    if not period_s > 0:
-        raise ConfigError("period_s", f"must be positive, got {period_s}")
-
-
 class FRITRLS(ReferenceModelMixin, OnlineMethod):
     """Online FRIT-RLS for a 1-DOF controller θᵀφ(z) (``method=frit_rls``).
 
@@ -202,6 +192,8 @@ class FRITRLS(ReferenceModelMixin, OnlineMethod):
     period_s : float
         Length of the periods over which the SSE between M r and y is reported.
 
+    Notes
+    -----
     The same loop with the gains frozen at θ(0) runs beside the online one (same reference and
     noise): its J = Σ (y − M r)² is ``J0``, the online run's is ``J_online``, and validate's ``J`` is
     that of the final gains frozen, so the three are the same formula on the same reference.
@@ -214,13 +206,14 @@ class FRITRLS(ReferenceModelMixin, OnlineMethod):
     def __init__(self, reference_model: Mapping[str, Any], gamma: float = 100.0, lam: float = 0.9995,
                  alpha: float = 1e-4, nonnegative: bool = True, compensator_a: float | None = None,
                  regressor_a: float | None = None, period_s: float = 5.0):
-        _check_rates(gamma, lam, alpha, period_s)
         self.reference_model = reference_model
-        self.gamma, self.lam, self.alpha = float(gamma), float(lam), float(alpha)
+        self.gamma = checks.positive(gamma, "gamma")  # P(0) = γI
+        self.lam = checks.number(lam, "lam", 0, 1, open_low=True)  # forgetting factor λ ∈ (0, 1]
+        self.alpha = checks.number(alpha, "alpha", 0, 1, open_low=True)  # smoothing α ∈ (0, 1], eq (8)
         self.nonnegative = bool(nonnegative)
         self.compensator_a = None if not compensator_a else float(compensator_a)
         self.regressor_a = None if not regressor_a else float(regressor_a)
-        self.period_s = float(period_s)
+        self.period_s = checks.positive(period_s, "period_s", unit="seconds")
 
     def tuner(self, controller: LinearController, theta0: np.ndarray, frozen: bool = False) -> OnlineTuner:
         m = self.reference_tf(controller.ts)
@@ -254,7 +247,8 @@ class FRITRLS(ReferenceModelMixin, OnlineMethod):
                   **{name: gains[::100, i].tolist() for i, name in enumerate(controller.names)}}
         return TuningResult(method=self.name, controller=controller, theta=theta, names=controller.names,
                             loop=self.loop_controller(controller, theta), cost=float(np.sum(sse)), history=sse,
-                            n_evals=data.n, metrics=metrics, criterion="SSE per period", trace=OnlineTrace(gains, sse, self.period_s, sse_frozen),
+                            n_evals=data.n, metrics=metrics, criterion="SSE per period",
+                            trace=OnlineTrace(gains, sse, self.period_s, sse_frozen),
                             series=series)
 
 

@@ -23,141 +23,24 @@ is applied to u₀ (after the dead zone) and y₀ before r̄ is formed: ``m`` (F
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
-from scipy import signal
 
-from methods.base import LoopController, OfflineMethod, ReferenceModelMixin, TuningResult
-from methods.core.analysis import stable_polynomials
-from methods.core.bounds import Bounds, interval
-from methods.core.controllers import LinearController
-from methods.core.deadzone import DeadZoneCompensator, compensate, dead_zone
+from methods.core.deadzone import compensate
 from methods.core.errors import ConfigError, DataError
-from methods.core.experiment import Experiment
-from methods.core.problem import PENALTY, Problem
+from methods.core.problem import PENALTY
 from methods.core.reference import ReferenceModel
 from methods.core.transfer import DiscreteTF, tf_from_config
-
-
-def inverse_responses(controller: LinearController, theta: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """C⁻¹(z, θ) x for each row θ of a population; rows whose C⁻¹ is unstable are NaN.
-
-    ``x`` is one signal (N,) or one signal per candidate (P, N). Returns (responses (P, N), ok (P,)).
-    """
-    theta = np.atleast_2d(theta)
-    nums = controller.numerators(theta)
-    ok = stable_polynomials(nums)
-    den = controller.denominator
-    x = np.broadcast_to(x, (theta.shape[0], x.shape[-1]))
-    out = np.full(x.shape, np.nan)
-    with np.errstate(all="ignore"):
-        for i in np.flatnonzero(ok):
-            out[i] = signal.lfilter(den, nums[i], x[i])
-    return out, ok
-
-
-@dataclass(frozen=True, eq=False)
-class Signals:
-    """The data as the criteria see it, on the grid of r̄ (see :mod:`methods.core.reference`)."""
-
-    m: ReferenceModel
-    f: DiscreteTF | None  # the data filter F (section 3), or None
-    u: np.ndarray  # u₀
-    y: np.ndarray  # y₀ (filtered by F)
-    e_bar: np.ndarray  # ē = r̄ − y₀
-    r_bar: np.ndarray
-
-
-class CriterionMethod(ReferenceModelMixin, OfflineMethod):
-    """What the non-convex criteria of both papers share: M, bounds and, for the dead-zone forms,
-    the extra parameter a of x = [θ, a] (``a0``, ``a_bounds``).
-
-    Subclasses set :attr:`name`, :attr:`dead_zone` and implement :meth:`signals` and :meth:`batch_cost`.
-    """
-
-    name = "criterion"
-    #: True for the forms with dead-zone compensation (x = [θ, a]).
-    dead_zone = False
-    #: The criterion, for labels.
-    criterion = "cost"
-
-    def __init__(self, reference_model: Mapping[str, Any], bounds: Mapping[str, Any] | None = None,
-                 a0: float = 10.0, a_bounds: Any = (0.0, 90.0)):
-        self.reference_model = reference_model
-        self.bounds = bounds
-        self.a0 = float(a0)
-        self.a_bounds = a_bounds
-
-    def resolve_bounds(self, controller: LinearController) -> Bounds | None:
-        """``method.bounds`` on all of x, else the controller's gain box (plus ``method.a_bounds`` for a)."""
-        names = self.names(controller)
-        if self.bounds is not None:
-            return Bounds.from_config(self.bounds, names, key="method.bounds")
-        box = controller.bounds
-        if box is None or not self.dead_zone:
-            return box
-        return box.append(*interval(self.a_bounds, "method.a_bounds", "[lo, hi] in degrees"))
-
-    def names(self, controller: LinearController) -> tuple[str, ...]:
-        return controller.names + (("a",) if self.dead_zone else ())
-
-    def signals(self, data: Experiment, controller: LinearController) -> Signals:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def batch_cost(self, sig: Signals, controller: LinearController):  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def inverse_of_input(self, x: np.ndarray, u: np.ndarray, controller: LinearController,
-                         f: DiscreteTF | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """C⁻¹(θ) F D_a(u) for each candidate row x = [θ, (a)], and which rows have a stable C⁻¹.
-
-        The dead zone is applied only by the dead-zone forms; F (if any) after it.
-        """
-        n_theta = controller.n_params
-        if self.dead_zone:
-            w = dead_zone(u[None, :], x[:, n_theta:n_theta + 1])  # D_a(u₀), one row per candidate (eq 2)
-            if f is not None:
-                w = f.filter(w, axis=-1)
-        else:
-            w = u if f is None else f.filter(u)
-        return inverse_responses(controller, x[:, :n_theta], w)
-
-    def problem(self, data, controller, theta0) -> Problem:
-        bounds = self.resolve_bounds(controller)
-        if self.dead_zone and bounds is not None and bounds.lb[-1] < 0:
-            raise ConfigError("method.a_bounds" if self.bounds is None else "method.bounds.lb",
-                              f"the dead-zone bound must be non-negative, got a >= {bounds.lb[-1]}")
-        theta0 = np.asarray(theta0, dtype=float)
-        x0 = np.append(theta0, self.a0) if self.dead_zone else theta0
-        sig = self.signals(data, controller)
-        return Problem(self.name, self.names(controller), x0, bounds=bounds, cost=self.batch_cost(sig, controller),
-                       x0_key={"a": "method.a0"},
-                       context=(controller, sig))
-
-    def result(self, problem, solution) -> TuningResult:
-        if solution.cost >= PENALTY:
-            raise DataError("method", "every candidate had an unstable C^-1 or a non-finite cost")
-        controller, sig = problem.context
-        theta = np.asarray(solution.x, dtype=float)
-        metrics = {f"J_{self.name}": float(solution.cost), "n_evals": float(solution.n_evals),
-                   "n_iter": float(solution.n_iter)}
-        compensator = None
-        if self.dead_zone:
-            compensator = DeadZoneCompensator(float(theta[-1]))
-            metrics["a_hat"] = float(theta[-1])
-        loop = LoopController(controller.tf(theta[: controller.n_params]), compensator=compensator)
-        return TuningResult(method=self.name, controller=controller, theta=theta, names=problem.names, loop=loop,
-                            cost=float(solution.cost), history=solution.history, n_evals=solution.n_evals,
-                            metrics=metrics, criterion=self.criterion, extras={"e_bar": sig.e_bar, "r_bar": sig.r_bar,
-                                                     "message": solution.message, "n_iter": solution.n_iter})
+from methods.criterion import CriterionMethod, Signals
 
 
 class _VirtualErrorCriterion(CriterionMethod):
     """The criteria on the virtual error ē = r̄ − y₀, with the data filter F of section 3."""
 
-    def __init__(self, reference_model: Mapping[str, Any], filter: Any = "none", bounds: Mapping[str, Any] | None = None,
+    def __init__(self, reference_model: Mapping[str, Any], filter: Any = "none",
+                 bounds: Mapping[str, Any] | None = None,
                  a0: float = 10.0, a_bounds: Any = (0.0, 90.0)):
         super().__init__(reference_model, bounds, a0, a_bounds)
         self.filter = filter
@@ -206,12 +89,7 @@ class ModifiedVRFT(_VirtualErrorCriterion):
     filter : {"none", "m"} or mapping
         The data filter F applied to u₀ and y₀.
     bounds : mapping
-        ``{lb, ub}`` on the parameters (θ, then a for the dead-zone form); None: the controller's
-        gain box (``controller.bounds``), with ``a_bounds`` for a.
-    a0 : float
-        Initial dead-zone estimate (dead-zone forms only).
-    a_bounds : [lo, hi]
-        Bounds on a used with the controller's gain box when ``bounds`` is None (dead-zone forms only).
+        ``{lb, ub}`` on the parameters θ; None: the controller's gain box (``controller.bounds``).
     """
 
     name = "mvrft"
@@ -237,7 +115,19 @@ class ModifiedVRFT(_VirtualErrorCriterion):
 
 
 class ModifiedVRFTD(ModifiedVRFT):
-    """M-VRFT-D: minimise J_MVD([θ, a]) of eq (2); the tuned loop carries the compensator D̂_a."""
+    """M-VRFT-D: minimise J_MVD([θ, a]) of eq (2); the tuned loop carries the compensator D̂_a.
+
+    Parameters
+    ----------
+    reference_model, filter
+        As for :class:`ModifiedVRFT`.
+    bounds : mapping
+        ``{lb, ub}`` on x = [θ, a]; None: the controller's gain box with ``a_bounds`` for a.
+    a0 : float
+        Initial dead-zone estimate (degrees).
+    a_bounds : [lo, hi]
+        Bounds on a used with the controller's gain box when ``bounds`` is None.
+    """
 
     name = "mvrft_d"
     dead_zone = True

@@ -13,20 +13,23 @@ transfer function.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from scipy import signal
 from scipy.linalg import solve_toeplitz
 
-from methods.base import LoopController, OfflineMethod, ReferenceModelMixin, TuningResult
+from methods.base import OfflineMethod, ReferenceModelMixin
+from methods.core import checks
+from methods.core.analysis import characteristic_polynomial
 from methods.core.bounds import Bounds
 from methods.core.controllers import LinearController
 from methods.core.errors import ConfigError, DataError
 from methods.core.experiment import Experiment
-from methods.core.analysis import characteristic_polynomial
 from methods.core.problem import Problem, Regression, check_excitation
 from methods.core.reference import ReferenceModel
+from methods.core.results import TuningResult
 from methods.core.transfer import DiscreteTF, tf_from_config
 
 
@@ -147,15 +150,14 @@ class VRFT(ReferenceModelMixin, OfflineMethod):
     """
 
     name = "vrft"
+    criterion = "J_V = mean((L u - C L e_bar)^2)"
 
     def __init__(self, reference_model: Mapping[str, Any], filter: Any = "m1m", instrument: str = "none",
                  weight: Mapping[str, Any] | None = None, ar_order: int = 10,
                  bounds: Mapping[str, Any] | None = None, arx_order: int = 4):
         if instrument not in ("none", "repeat", "arx"):
             raise ConfigError("instrument", f"expected none, repeat or arx, got {instrument!r}")
-        if isinstance(arx_order, bool) or not isinstance(arx_order, int) or arx_order < 1:
-            raise ConfigError("arx_order", f"must be a whole number >= 1, got {arx_order!r}")
-        self.arx_order = arx_order
+        self.arx_order = checks.whole(arx_order, "arx_order", 1)
         self.reference_model = reference_model
         self.filter = filter
         self.instrument = instrument
@@ -182,14 +184,14 @@ class VRFT(ReferenceModelMixin, OfflineMethod):
         u = m.align(data.u, inverse=not cancels)
         if cancels:
             one_minus = m.tf.one_minus()
-            virtual = lambda y: (one_minus * one_minus).filter(m.align(y, inverse=False))  # noqa: E731 - L ē
+            virtual = lambda y: (one_minus * one_minus).filter(m.align(y, inverse=False))
             l_filter = m.tf * one_minus  # on u; W/√Φu (the optimal filter) on both sides
             extra = optimal_factor(u, data.ts, self.weight, self.ar_order) if self.filter == "optimal" else None
             if extra is not None:
                 l_filter = l_filter * extra
         else:
             hint = "method.filter=m1m (L = M(1 - M))"
-            virtual = lambda y: m.virtual_reference(y, cancelled_by=hint) - m.align(y)  # noqa: E731 - ē
+            virtual = lambda y: m.virtual_reference(y, cancelled_by=hint) - m.align(y)
             l_filter = extra = data_filter(self.filter, m, u, data.ts, weight=self.weight, ar_order=self.ar_order)
         phi = controller.regressors(virtual(data.y))
         z = None
@@ -213,12 +215,7 @@ class VRFT(ReferenceModelMixin, OfflineMethod):
         bounds = Bounds.from_config(self.bounds, controller.names, key="method.bounds") if self.bounds is not None \
             else controller.bounds
         return Problem(self.name, controller.names, np.asarray(theta0, dtype=float), bounds=bounds, regression=reg,
-                       context=controller)
+                       controller=controller)
 
     def result(self, problem, solution) -> TuningResult:
-        controller = problem.context
-        theta = np.asarray(solution.x, dtype=float)
-        return TuningResult(method=self.name, controller=controller, theta=theta, names=controller.names,
-                            loop=LoopController(controller.tf(theta)), cost=solution.cost, history=solution.history,
-                            n_evals=solution.n_evals, metrics={"J_V": solution.cost}, criterion="J_V = mean((L u - C L e_bar)^2)",
-                            extras={"message": solution.message})
+        return self.tuned(problem, solution, metrics={"J_V": solution.cost})

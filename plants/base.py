@@ -84,6 +84,13 @@ class Plant(ABC):
         """Whether an open-loop experiment stays bounded (override where known)."""
         return True
 
+    def require_open_loop_stable(self, key: str) -> None:
+        """Refuse an open-loop experiment (named by the config ``key`` that asked for it) on a plant
+        that does not stay bounded without a controller."""
+        if not self.is_open_loop_stable():
+            raise ConfigError(key, f"plant {self.name} is unstable in open loop; use acquire.loop=closed with a "
+                                   "stabilising initial controller")
+
     def linear_model(self):
         """The plant's linear discrete model (:class:`~methods.core.transfer.DiscreteTF`), or ``None``.
 
@@ -101,30 +108,3 @@ class Plant(ABC):
             y[k] = self.output()
             ua[k] = self.apply(float(u[k]))
         return ua, y
-
-
-def _number(value, key: str, strict: bool, unit: str) -> float:
-    what = f"a time in {unit}" if unit else "a number"
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(key, f"expected {what}, got {value!r}") from None
-    if not np.isfinite(v) or (v <= 0 if strict else v < 0):
-        kind = "positive" if strict else "non-negative"
-        raise ConfigError(key, f"must be a {kind} number{' of ' + unit if unit else ''}, got {value!r}")
-    return v
-
-
-def positive(value, key: str) -> float:
-    """Validate a positive config number (one-line error naming ``key``)."""
-    return _number(value, key, True, "")
-
-
-def nonnegative(value, key: str) -> float:
-    """Validate a non-negative config number (one-line error naming ``key``)."""
-    return _number(value, key, False, "")
-
-
-def positive_time(value, key: str) -> float:
-    """Validate a sampling time or duration from config."""
-    return _number(value, key, True, "seconds")

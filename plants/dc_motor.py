@@ -33,13 +33,12 @@ overshoots by about 7 % and settles (2 %) in about 0.5 s.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from methods.core import checks
 from methods.core.errors import ConfigError
 from methods.core.transfer import DiscreteTF, discretise
-from plants.base import Plant, positive_time
+from plants.base import Plant
 
 
 class DCMotor(Plant):
@@ -51,21 +50,15 @@ class DCMotor(Plant):
                  adc_range_rpm: float = 100.0, noise_std_rpm: float = 0.3, input_delay: int = 1,
                  seed: int | None = 0, noise_std: float | None = None):
         self.name = str(name)
-        self.sample_time = positive_time(sample_time, "sample_time")
+        self.sample_time = checks.positive(sample_time, "sample_time", unit="seconds")
         for key, v in (("gain_rpm_per_v", gain_rpm_per_v), ("tau_mech", tau_mech), ("tau_elec", tau_elec),
                        ("tau_fv", tau_fv), ("adc_range_rpm", adc_range_rpm)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(key, f"must be positive, got {v!r}")
-        if not friction_v >= 0:
-            raise ConfigError("friction_v", f"must be non-negative, got {friction_v!r}")
+            checks.positive(v, key)
+        checks.nonnegative(friction_v, "friction_v")
         if noise_std is not None:  # the name every simulated plant has, in the plant's unit (rpm)
             noise_std_rpm = noise_std
-        key = "noise_std" if noise_std is not None else "noise_std_rpm"
-        if not isinstance(noise_std_rpm, (int, float)) or not noise_std_rpm >= 0:
-            raise ConfigError(key, f"must be non-negative, got {noise_std_rpm!r}")
-        if isinstance(input_delay, bool) or not isinstance(input_delay, int) or input_delay < 0:
-            raise ConfigError("input_delay", f"must be a whole number of samples >= 0, got {input_delay!r}")
-        self.input_delay = input_delay
+        checks.nonnegative(noise_std_rpm, "noise_std" if noise_std is not None else "noise_std_rpm", unit="rpm")
+        self.input_delay = checks.whole(input_delay, "input_delay", 0, unit="samples")
         lo, hi = (float(v) for v in input_limits)
         if not lo < hi:
             raise ConfigError("input_limits", f"lower limit {lo} must be below upper limit {hi}")

@@ -11,12 +11,14 @@ array([0.  , 0.1 , 0.19])
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
+
+from methods.core import checks
 from methods.core.errors import ConfigError
 from methods.core.transfer import DiscreteTF, tf_from_config
-from plants.base import Plant, nonnegative as _nonneg, positive_time
+from plants.base import Plant
 
 
 class LinearPlant(Plant):
@@ -54,7 +56,7 @@ class LinearPlant(Plant):
                  input_quantum: float | None = None, output_quantum: float | None = None,
                  name: str = "tf", delay_s: float = 0.0):
         self.name = str(name)
-        self.sample_time = positive_time(sample_time, "sample_time")
+        self.sample_time = checks.positive(sample_time, "sample_time", unit="seconds")
         self.delay = _delay_samples(delay_s, self.sample_time)
         spec = {"num": num, "den": den, "ts": ts}
         if ts is None and not MIN_SAMPLE_TIME <= self.sample_time <= MAX_SAMPLE_TIME:
@@ -74,7 +76,7 @@ class LinearPlant(Plant):
         if self.model.relative_degree < 1:
             raise ConfigError("num", "the plant must be strictly proper (y(k) may not depend on u(k)); "
                                      f"got {self.model!r}")
-        self.noise_std = _nonneg(noise_std, "noise_std")
+        self.noise_std = checks.nonnegative(noise_std, "noise_std")
         self.seed = None if seed is None else int(seed)
         self.input_limits = _limits(input_limits)
         self.input_quantum = _quantum(input_quantum, "input_quantum")
@@ -172,7 +174,7 @@ MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-7, 1e4
 
 def _delay_samples(delay_s, ts: float) -> int:
     """``delay_s`` as a whole number of samples (an error naming ``delay_s`` otherwise)."""
-    v = _nonneg(delay_s, "delay_s")
+    v = checks.nonnegative(delay_s, "delay_s", unit="seconds")
     d = int(round(v / ts))
     if abs(d * ts - v) > 1e-9 * max(1.0, v):
         raise ConfigError("delay_s", f"{delay_s} s is not a whole number of samples of {ts} s")
@@ -208,7 +210,7 @@ def simulate_ss(ss, u: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
 def _quantum(value, key: str) -> float | None:
     if value is None:
         return None
-    v = _nonneg(value, key)
+    v = checks.nonnegative(value, key)
     return v or None
 
 

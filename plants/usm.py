@@ -1,7 +1,6 @@
 """Ultrasonic motor (USM) position loop: the Canon UA60 set-up of the M-VRFT-D paper.
 
 Signal path, sampled at ``sample_time`` (section 5 of the paper):
-
     u (phase difference, deg) ─► limit ±input_limit, steps of input_quantum ─► delay ─► dead zone D_a(u)
       ─► speed lag  T v' = K_v·D(u) − v ─► angle θ = ∫ v ─► shaft coupling ─► encoder (counts) ─► y (deg)
 
@@ -42,20 +41,24 @@ The load is on for ``plant=usm_load`` (``load: true``) and off for ``plant=usm``
 
 from __future__ import annotations
 
+import itertools
 import math
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from methods.core import checks
 from methods.core.errors import ConfigError
-from plants.base import Plant, nonnegative as _nonneg, positive as _positive, positive_time
-
+from methods.core.transfer import FilterState, discretise
+from plants.base import Plant
 
 #: The reference model of the paper's experiments (section 5.1): (0.001 s + 1)² / (0.005 s + 1)².
 PAPER_REFERENCE_MODEL = {"num": [1.0e-6, 2.0e-3, 1.0], "den": [2.5e-5, 1.0e-2, 1.0], "ts": None}
 
 
-def check_schedule(schedule: Sequence[Sequence[float]] | None, key: str = "load_schedule") -> tuple[tuple[float, float], ...]:
+def check_schedule(schedule: Sequence[Sequence[float]] | None,
+                   key: str = "load_schedule") -> tuple[tuple[float, float], ...]:
     """Validate a list of [t_on, t_off] intervals: non-negative, increasing, not overlapping."""
     if not schedule:
         return ()
@@ -71,7 +74,7 @@ def check_schedule(schedule: Sequence[Sequence[float]] | None, key: str = "load_
             raise ConfigError(f"{key}[{i}]", f"t_off must be after t_on, got [{on}, {off}]")
         out.append((on, off))
     out.sort()
-    for (a0, a1), (b0, b1) in zip(out, out[1:]):
+    for (a0, a1), (b0, b1) in itertools.pairwise(out):
         if b0 < a1:
             raise ConfigError(key, f"intervals [{a0}, {a1}] and [{b0}, {b1}] overlap")
     return tuple(out)
@@ -92,34 +95,34 @@ class UltrasonicMotor(Plant):
                  seed: int | None = 0, ideal: bool = False,
                  reference_model: Mapping[str, Any] | None = PAPER_REFERENCE_MODEL):
         self.name = str(name)
-        self.sample_time = positive_time(sample_time, "sample_time")
+        self.sample_time = checks.positive(sample_time, "sample_time", unit="seconds")
         self.load = bool(load)
         self.load_schedule = check_schedule(load_schedule)
-        self.input_limit = _positive(input_limit, "input_limit")
-        self.input_quantum = None if not input_quantum else _positive(input_quantum, "input_quantum")
-        self.dead_zone_pos = _nonneg(dead_zone_pos, "dead_zone_pos")
-        self.dead_zone_neg = _nonneg(dead_zone_neg, "dead_zone_neg")
-        self.load_dead_zone = _nonneg(load_dead_zone, "load_dead_zone")
-        self.speed_gain = _positive(speed_gain, "speed_gain")
-        self.load_speed_gain = _positive(load_speed_gain, "load_speed_gain")
-        self.time_constant = positive_time(time_constant, "time_constant")
-        self.speed_limit = None if speed_limit is None else _positive(speed_limit, "speed_limit")
-        self.friction_ripple = _nonneg(friction_ripple, "friction_ripple")
+        self.input_limit = checks.positive(input_limit, "input_limit")
+        self.input_quantum = None if not input_quantum else checks.positive(input_quantum, "input_quantum")
+        self.dead_zone_pos = checks.nonnegative(dead_zone_pos, "dead_zone_pos")
+        self.dead_zone_neg = checks.nonnegative(dead_zone_neg, "dead_zone_neg")
+        self.load_dead_zone = checks.nonnegative(load_dead_zone, "load_dead_zone")
+        self.speed_gain = checks.positive(speed_gain, "speed_gain")
+        self.load_speed_gain = checks.positive(load_speed_gain, "load_speed_gain")
+        self.time_constant = checks.positive(time_constant, "time_constant", unit="seconds")
+        self.speed_limit = None if speed_limit is None else checks.positive(speed_limit, "speed_limit")
+        self.friction_ripple = checks.nonnegative(friction_ripple, "friction_ripple")
         if self.friction_ripple >= 1:
-            raise ConfigError("friction_ripple", f"must be below 1 (a fraction of the dead zone), got {friction_ripple}")
-        self.ripple_period_deg = _positive(ripple_period_deg, "ripple_period_deg")
-        self.encoder_resolution = None if not encoder_resolution else _positive(encoder_resolution, "encoder_resolution")
-        self.noise_std = _nonneg(noise_std, "noise_std")
-        self.speed_ripple = _nonneg(speed_ripple, "speed_ripple")
+            raise ConfigError("friction_ripple",
+                              f"must be below 1 (a fraction of the dead zone), got {friction_ripple}")
+        self.ripple_period_deg = checks.positive(ripple_period_deg, "ripple_period_deg")
+        self.encoder_resolution = (None if not encoder_resolution
+                                   else checks.positive(encoder_resolution, "encoder_resolution"))
+        self.noise_std = checks.nonnegative(noise_std, "noise_std")
+        self.speed_ripple = checks.nonnegative(speed_ripple, "speed_ripple")
         if self.speed_ripple >= 1:
             raise ConfigError("speed_ripple", f"must be below 1 (a fraction of the speed), got {speed_ripple}")
-        self.resonance_hz = None if not resonance_hz else _positive(resonance_hz, "resonance_hz")
-        self.resonance_damping = _positive(resonance_damping, "resonance_damping")
-        self.stiction = _nonneg(stiction, "stiction")
-        self.stick_speed = _nonneg(stick_speed, "stick_speed")
-        if not isinstance(input_delay, int) or input_delay < 0:
-            raise ConfigError("input_delay", f"must be a whole number of samples >= 0, got {input_delay!r}")
-        self.input_delay = input_delay
+        self.resonance_hz = None if not resonance_hz else checks.positive(resonance_hz, "resonance_hz")
+        self.resonance_damping = checks.positive(resonance_damping, "resonance_damping")
+        self.stiction = checks.nonnegative(stiction, "stiction")
+        self.stick_speed = checks.nonnegative(stick_speed, "stick_speed")
+        self.input_delay = checks.whole(input_delay, "input_delay", 0, unit="samples")
         self.seed = None if seed is None else int(seed)
         self.ideal = bool(ideal)
         self.reference_model = None if reference_model is None else dict(reference_model)
@@ -137,8 +140,6 @@ class UltrasonicMotor(Plant):
         self._alpha = math.exp(-self.sample_time / self.time_constant)
         self._coupling = None
         if self.resonance_hz:
-            from methods.core.transfer import FilterState, discretise
-
             wn = 2 * math.pi * self.resonance_hz
             zeta = self.resonance_damping
             self._coupling = FilterState(discretise(np.array([wn * wn]), np.array([1.0, 2 * zeta * wn, wn * wn]),
@@ -186,7 +187,7 @@ class UltrasonicMotor(Plant):
 
     def loaded(self, t: float) -> bool:
         if self.load_schedule:
-            for on, off in self.load_schedule:  # (a plain loop: this runs every sample)
+            for on, off in self.load_schedule:  # noqa: SIM110 - a plain loop: this runs every sample
                 if on <= t < off:
                     return True
             return False

@@ -13,28 +13,28 @@ from helpers import Runner
 def store(tmp_path_factory) -> Path:
     """One embedded MLflow store for the whole session (its schema is created once)."""
     root = tmp_path_factory.mktemp("outputs")
-    from pipeline.tracking import ensure_experiment, resolve_uri
+    from pipeline.config.schema import TrackingSettings
+    from pipeline.tracking.store import ensure_experiment, resolve_uri
 
-    uri, artifacts = resolve_uri({"root": str(root)}, root)
+    uri, artifacts = resolve_uri(TrackingSettings(root=str(root)), root)
     ensure_experiment(uri, "ddtune", artifacts)
     return root
 
 
 @pytest.fixture(scope="session")
 def tracking_server(tmp_path_factory):
-    """``python -m pipeline.server`` on a free port of 127.0.0.1 for the session (one per xdist worker
+    """``ddtune-server`` on a free port of 127.0.0.1 for the session (one per xdist worker
     that needs one): its URI, read from the line it prints."""
     import os
     import signal
     import subprocess
-    import sys
 
-    from helpers import free_port, wait_for
+    from helpers import as_typed, free_port, wait_for
 
     root = tmp_path_factory.mktemp("server")
     log = root / "server.log"  # (a file, not a pipe that nobody drains: the server would block on it)
     with open(log, "w") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "pipeline.server", "--port", str(free_port()), "--root",
+        proc = subprocess.Popen([*as_typed(["ddtune-server"]), "--workers", "1", "--port", str(free_port()), "--root",
                                  str(root)], stdout=out, stderr=subprocess.STDOUT, text=True, start_new_session=True)
 
     def uri():

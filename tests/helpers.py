@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -17,11 +18,10 @@ CONF = ROOT / "conf"
 
 
 def compose(overrides=(), return_hydra_config=False):
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
+    """The config ``python -m pipeline <overrides>`` composes."""
+    from pipeline.config.context import compose_config
 
-    with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        return hydra_compose("config", overrides=list(overrides), return_hydra_config=return_hydra_config)
+    return compose_config(overrides, return_hydra_config=return_hydra_config)
 
 
 class Runner:
@@ -41,7 +41,7 @@ class Runner:
         from hydra.types import RunMode
         from omegaconf import OmegaConf, open_dict
 
-        from pipeline.run import run_job
+        from pipeline.job import run_job
 
         self.count += 1
         out_dir = out_dir or self.tmp_path / f"job{self.count}"
@@ -73,9 +73,24 @@ class Runner:
     def mlflow_run(self, run_id: str):
         from mlflow.tracking import MlflowClient
 
-        from pipeline.tracking import resolve_uri
+        return MlflowClient(store_uri(self.store)).get_run(run_id)
 
-        return MlflowClient(resolve_uri({"root": str(self.store)}, self.store)[0]).get_run(run_id)
+
+def store_uri(root: Path) -> str:
+    """The tracking URI of the embedded store under ``root``."""
+    from pipeline.config.schema import TrackingSettings
+    from pipeline.tracking.store import resolve_uri
+
+    return resolve_uri(TrackingSettings(root=str(root)), root)[0]
+
+
+def as_typed(argv: list[str]) -> list[str]:
+    """The command as a user's shell runs it: ``python`` is this interpreter, a console script the
+    one installed beside it."""
+    if argv[0] == "python":
+        return [sys.executable, *argv[1:]]
+    script = Path(sys.executable).parent / argv[0]
+    return [str(script) if script.exists() else shutil.which(argv[0]) or argv[0], *argv[1:]]
 
 
 def cli(*args: str, cwd: Path, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -92,7 +107,7 @@ def ideal_usm_case(theta_star=(40.0, 0.05, 150.0)):
     from methods.core.controllers import pid
     from methods.core.experiment import Experiment
     from methods.core.transfer import DiscreteTF, discretise
-    from pipeline.loop import closed_loop
+    from pipeline.stages.loop import closed_loop
     from plants.usm import UltrasonicMotor
 
     ts = 1e-3
@@ -149,7 +164,7 @@ def parent_of(uri: str, sweep_dir: Path):
     return parents[0]
 
 
-def check_sweep(res: "subprocess.CompletedProcess", cwd: Path, uri: str, jobs: int = 16) -> None:
+def check_sweep(res: subprocess.CompletedProcess, cwd: Path, uri: str, jobs: int = 8) -> None:
     """Every job FINISHED under one FINISHED parent, its summary in the sweep folder, its artifacts
     readable through the server, and the sweep's table printed."""
     import mlflow

@@ -5,7 +5,6 @@ from __future__ import annotations
 import inspect
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -168,34 +167,49 @@ def _readme_blocks(lang: str) -> list[str]:
     import re
 
     text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Architecture"):text.index("## References")]
+    section = text[text.index("## Add a method"):text.index("## Documentation")]
     return re.findall(rf"```{lang}\n(.*?)```", section, re.S)
 
 
 def test_readme_worked_example_of_a_new_method(tmp_path, monkeypatch, store):
-    """The README's new method (VRFT with a Tikhonov penalty) works as shown, from Python and through
-    the pipeline with the YAML the README gives."""
+    """The README's new method (VRFT with a Tikhonov penalty, from scratch in at most 25 lines) works
+    as shown: from Python it solves the penalised normal equations, at λ = 0 it is VRFT, and through
+    the pipeline with the README's YAML it gives the same gains."""
     import types
 
     module_src, usage = _readme_blocks("python")
+    assert len(module_src.strip().splitlines()) <= 25
+    assert "from methods.vrft" not in module_src  # (written from scratch, not a subclass of VRFT)
     module = types.ModuleType("methods.ridge_vrft")
     exec(compile(module_src, "methods/ridge_vrft.py", "exec"), module.__dict__)
     monkeypatch.setitem(sys.modules, "methods.ridge_vrft", module)
     ns = dict(module.__dict__)
     exec(compile(usage, "README", "exec"), ns)
-    plain, small = ns["plain"], ns["small"]
+    plain, small, exp, m = ns["plain"], ns["small"], ns["exp"], ns["m"]
     assert np.linalg.norm(small.theta) < 0.9 * np.linalg.norm(plain.theta)
-    # the penalised normal equations: (ΦᵀΦ/N + λI) θ = Φᵀt/N
-    reg = ns["VRFT"](ns["m"]).regression(ns["exp"], ns["pid"](0.01))
-    n = reg.target.size
-    lhs = reg.phi.T @ reg.phi / n + 1e-2 * np.eye(3)
-    np.testing.assert_allclose(small.theta, np.linalg.solve(lhs, reg.phi.T @ reg.target / n), rtol=1e-8)
+    # the penalised normal equations (ΦᵀΦ/N + λI) θ = Φᵀt/N, with Φ and t computed here from scipy alone
+    from scipy import signal
+
+    from methods.core.controllers import pid
+    from methods.core.transfer import discretise
+
+    md = discretise(np.array([1.0]), np.array([1.0, 2.0, 1.0]), 0.01, "zoh")
+    one_minus_a = np.polysub(md.a[::-1], np.pad(md.b, (len(md.a) - len(md.b), 0))[::-1])[::-1]  # A − B: 1 − M = (A − B)/A
+    l_e = signal.lfilter(np.convolve(one_minus_a, one_minus_a), np.convolve(md.a, md.a), exp.y)
+    phi = np.column_stack([b.filter(l_e) for b in pid(0.01).basis])
+    target = signal.lfilter(np.convolve(md.b, one_minus_a), np.convolve(md.a, md.a), exp.u)
+    n = target.size
+    expected = np.linalg.solve(phi.T @ phi / n + 1e-2 * np.eye(3), phi.T @ target / n)
+    np.testing.assert_allclose(small.theta, expected, rtol=1e-6)
+    zero = module.RidgeVRFT(m, ridge=0.0).tune(exp, pid(0.01), ns["LeastSquares"]())
+    np.testing.assert_allclose(zero.theta, plain.theta, rtol=1e-6)  # λ = 0: VRFT with L = M(1 − M)
     # through the pipeline, with the README's YAML in a config group of its own search path
     (tmp_path / "conf" / "method").mkdir(parents=True)
     (tmp_path / "conf" / "method" / "ridge_vrft.yaml").write_text(_readme_blocks("yaml")[0])
     from helpers import Runner
 
     doc, _ = Runner(store, tmp_path)("plant=g1", "method=ridge_vrft", "method.ridge=0.01", "data.duration=30",
+                                     "reference_model@method.reference_model=unit_second_order",
                                      f"hydra.searchpath=[file://{tmp_path / 'conf'}]")
     assert doc["status"] == "ok", doc["error"]
     assert doc["params"] == pytest.approx(small.params, rel=1e-9)

@@ -1,5 +1,6 @@
-"""The MLflow UI as a user sees it, in a real browser: a small sweep (through joblib) into the
-session's fresh tracking server on 127.0.0.1 (``python -m pipeline.server``, which serves the UI as
+"""The MLflow UI as a user sees it, in a real browser: a small sweep (one process: Hydra's basic
+launcher; joblib's is tested in tests/test_pipeline.py) into the
+session's fresh tracking server on 127.0.0.1 (``ddtune-server``, which serves the UI as
 ``mlflow ui`` does), and Playwright driving the system's Chromium (headless; no downloaded browser).
 Screenshots go to ``$DDTUNE_TEST_ARTIFACTS`` (default ``outputs/test-artifacts/browser``)."""
 
@@ -14,7 +15,8 @@ import pytest
 
 from helpers import ROOT, check_sweep, children, cli, parent_of
 
-pytestmark = [pytest.mark.cli, pytest.mark.browser, pytest.mark.xdist_group("browser")]  # (one sweep, one page)
+# (one sweep, one page; on the xdist worker of the session's tracking server, which tests/test_cluster.py shares)
+pytestmark = [pytest.mark.cli, pytest.mark.browser, pytest.mark.xdist_group("server")]
 sync_api = pytest.importorskip("playwright.sync_api")
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 if CHROMIUM is None:
@@ -32,11 +34,10 @@ def shots() -> Path:
 
 @pytest.fixture(scope="module")
 def ui(tracking_server, tmp_path_factory):
-    """A 4-job sweep (plant × method) through joblib on 2 workers into the session's tracking server
-    (a store of this session), checked as every launcher's sweep is: (server URL, the sweep's folder)."""
+    """A 4-job sweep (plant × method) into the session's tracking server (a store of this session),
+    checked as every launcher's sweep is: (server URL, the sweep's folder)."""
     cwd = tmp_path_factory.mktemp("ui")
-    res = cli("pipeline", *SWEEP, "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", cwd=cwd,
-              env={"MLFLOW_TRACKING_URI": tracking_server})
+    res = cli("pipeline", *SWEEP, cwd=cwd, env={"MLFLOW_TRACKING_URI": tracking_server})
     check_sweep(res, cwd, tracking_server, jobs=4)
     assert f"MLflow sweep: {tracking_server}/#/experiments/" in res.stdout
     (sweep_dir,) = list(cwd.glob("outputs/multirun/*/*"))
@@ -51,18 +52,20 @@ def page(ui):
         browser.close()
 
 
-def sweep_page(ui) -> str:
-    """The URL ``python -m pipeline.report --ui`` prints: the classic runs view of the sweep's jobs."""
-    url, _, cwd = ui
-    res = cli("pipeline.report", "--ui", "--uri", url, cwd=cwd)
-    assert res.returncode == 0, res.stderr[-2000:]
-    link = res.stdout.strip().splitlines()[-1]
+def sweep_page(ui, capsys) -> str:
+    """The URL ``ddtune-report --ui`` prints (its code, in this process): the classic runs view of the sweep's jobs."""
+    from pipeline.tools.report import main
+
+    url, _, _ = ui
+    capsys.readouterr()
+    assert main(["--ui", "--uri", url]) == 0
+    link = capsys.readouterr().out.strip().splitlines()[-1]
     assert link.startswith(f"{url}/#/experiments/") and "workflowType=machine_learning&searchFilter=" in link
     return link
 
 
-def test_grouping_by_method_gives_one_group_per_method_with_unique_job_names(ui, page):
-    page.goto(sweep_page(ui))
+def test_grouping_by_method_gives_one_group_per_method_with_unique_job_names(ui, page, capsys):
+    page.goto(sweep_page(ui, capsys))
     page.get_by_text("sweep: plant × method, 4 jobs").first.wait_for(timeout=60000)
     page.screenshot(path=str(shots() / "runs.png"))
     page.get_by_role("button", name="Group by").click()

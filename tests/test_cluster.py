@@ -1,6 +1,6 @@
 """Sweeps beyond one process: a Ray cluster (a head started here on 127.0.0.1) and submitit's local
 executor (joblib: tests/test_browser.py), all logging through one MLflow tracking server
-(``python -m pipeline.server`` on 127.0.0.1, the session's ``tracking_server``). Marked ``cluster``
+(``ddtune-server`` on 127.0.0.1, the session's ``tracking_server``). Marked ``cluster``
 (CI runs them; ``-m "not slow and not cluster"`` skips them)."""
 
 from __future__ import annotations
@@ -9,24 +9,22 @@ import json
 import os
 import secrets
 import signal
-import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from helpers import check_sweep, children, cli, free_port, wait_for
 
 pytestmark = [pytest.mark.cluster, pytest.mark.cli]
-#: The tests that join the module's Ray head run on one xdist worker (one head).
-ON_RAY = pytest.mark.xdist_group("ray")
+#: Every test of the session's tracking server runs on one xdist worker (one server, one Ray head).
+ON_RAY = pytest.mark.xdist_group("server")
 pytest.importorskip("ray")
 pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
 
-#: A 16-job seed study, as small as a VRFT job gets.
-SWEEP = ("-m", "plant=g1", "method=vrft", "data.duration=5", "plots=false", "seed=range(16)")
+#: An 8-job seed study, as small as a VRFT job gets (more jobs than workers: Ray reuses them).
+SWEEP = ("-m", "plant=g1", "method=vrft", "data.duration=5", "plots=false", "seed=range(8)")
 
 
 @pytest.fixture(scope="module")
@@ -63,17 +61,22 @@ def test_a_sweep_on_a_ray_cluster_logs_through_the_server(tmp_path, server, ray_
     assert "embedded store" not in res.stderr  # (a server: no warning)
 
 
+@ON_RAY
+@pytest.mark.slow
 def test_the_same_sweep_through_submitit_local(tmp_path, server):
-    """(2 of the 16 jobs, for the suite's time: each is a Python process of its own, as SLURM starts them.)"""
+    """(2 of the 16 jobs: each is a Python process of its own, as SLURM starts them; the slow suite, for
+    the default suite's time.)"""
     res = cli("pipeline", *SWEEP[:-1], "seed=range(2)", "hydra/launcher=submitit_local", cwd=tmp_path,
               env={"MLFLOW_TRACKING_URI": server}, timeout=600)
     check_sweep(res, tmp_path, server, jobs=2)
 
 
 @ON_RAY
+@pytest.mark.slow
 def test_a_worker_killed_mid_job_fails_that_job_alone(tmp_path, server, ray_env):
     """SIGKILL of one job's Ray worker: that job is reported killed (summary and MLflow run), its
-    sibling finishes, the parent closes as FAILED and the sweep exits 1."""
+    sibling finishes, the parent closes as FAILED and the sweep exits 1 (the slow suite: two long
+    jobs on Ray, for the default suite's time)."""
     from mlflow.tracking import MlflowClient
 
     env = {**ray_env, "MLFLOW_TRACKING_URI": server}

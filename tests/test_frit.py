@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from methods.core.analysis import characteristic_polynomial
 from methods.core.controllers import pid
+from methods.core.experiment import Experiment
+from methods.core.transfer import DiscreteTF
 from methods.frit import FRIT, FRITD, FRITLS
 from methods.optim.cmaes import CMAES
 from methods.optim.least_squares import LeastSquares
-from methods.core.transfer import DiscreteTF
-from methods.core.experiment import Experiment
-from methods.core.analysis import characteristic_polynomial
-from pipeline.loop import closed_loop
+from pipeline.stages.loop import closed_loop
 from plants.linear import LinearPlant
 
 TS = 1e-3

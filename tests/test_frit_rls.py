@@ -5,18 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from methods.core.analysis import characteristic_polynomial
 from methods.core.controllers import pid
 from methods.core.errors import ConfigError
-from methods.frit import FRITLS
+from methods.core.experiment import Experiment
 from methods.core.seeds import Streams
+from methods.core.transfer import DiscreteTF
+from methods.frit import FRITLS
 from methods.frit_rls import FRITRLS, FRITRLS2DOF, RLS, weighted_least_squares
 from methods.optim.least_squares import LeastSquares
-from methods.core.transfer import DiscreteTF
-from methods.core.experiment import Experiment
-from methods.core.analysis import characteristic_polynomial
-from pipeline.loop import closed_loop
-from pipeline.tune import tune_online
-from pipeline.signals import Square
+from pipeline.data.sources import Square
+from pipeline.stages.loop import closed_loop
+from pipeline.stages.tune import tune_online
 from plants.linear import LinearPlant
 
 
@@ -68,11 +68,11 @@ def test_online_loop_converges_to_the_offline_least_squares_gains():
     assert res.trace.sse_periods[-1] < res.trace.sse_periods[0] / 100
 
 
-@pytest.mark.parametrize("kwargs,match", [({"lam": 1.5}, "lam: forgetting factor must lie in"),
-                                          ({"lam": 0.0}, "lam: forgetting factor must lie in"),
-                                          ({"alpha": 0.0}, "alpha: smoothing factor must lie in"),
-                                          ({"alpha": 2.0}, "alpha: smoothing factor must lie in"),
-                                          ({"gamma": 0.0}, "gamma: P\\(0\\) = gamma I needs gamma > 0")])
+@pytest.mark.parametrize("kwargs,match", [({"lam": 1.5}, r"lam: must be a number in \(0, 1\], got 1.5"),
+                                          ({"lam": 0.0}, r"lam: must be a number in \(0, 1\], got 0.0"),
+                                          ({"alpha": 0.0}, r"alpha: must be a number in \(0, 1\], got 0.0"),
+                                          ({"alpha": 2.0}, r"alpha: must be a number in \(0, 1\], got 2.0"),
+                                          ({"gamma": 0.0}, "gamma: must be a positive number, got 0.0")])
 def test_bad_settings(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, **kwargs)
@@ -136,7 +136,7 @@ def test_two_dof_loop_controller_is_the_frozen_tuner():
     """Validate closes the 2-DOF loop as u = C_r r − C_y y with C_r = C_ff + K_P M, C_y = K_P: the same
     loop as the tuner with its gains frozen."""
     from methods.core.controllers import fir
-    from pipeline.loop import closed_loop, simulate
+    from pipeline.stages.loop import closed_loop, simulate
     from plants.usm import UltrasonicMotor
 
     ts = 1e-3

@@ -7,8 +7,8 @@ import os
 import numpy as np
 import pytest
 
-from methods.core.errors import ConfigError
 from methods.core.bounds import Bounds
+from methods.core.errors import ConfigError
 from methods.core.problem import PENALTY, Problem, finite_costs
 from methods.optim.cmaes import CMAES
 

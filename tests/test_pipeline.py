@@ -41,9 +41,9 @@ def test_main_job_records_summary_and_mlflow(run):
 def _artifacts(run, run_id):
     from mlflow.tracking import MlflowClient
 
-    from pipeline.tracking import resolve_uri
+    from helpers import store_uri
 
-    return MlflowClient(resolve_uri({"root": str(run.store)}, run.store)[0]).list_artifacts(run_id)
+    return MlflowClient(store_uri(run.store)).list_artifacts(run_id)
 
 
 def test_validation_matches_independent_closed_loop(run):
@@ -144,12 +144,13 @@ def test_all_paper_plants_compose_and_discretise_exactly():
 
 
 def test_report_table_from_mlflow(run):
-    from pipeline.report import runs_frame, table, to_markdown
-    from pipeline.tracking import resolve_uri
+    from helpers import store_uri
+    from pipeline.record.console import markdown_table as to_markdown
+    from pipeline.tools.report import runs_frame, table
 
     for p in ("g1", "g2"):
         run(f"plant={p}", "data.duration=10", "tracking.experiment=report_test")
-    uri = resolve_uri({"root": str(run.store)}, run.store)[0]
+    uri = store_uri(run.store)
     df = runs_frame(uri, "report_test")
     t = table(df, by=["plant", "method"])
     assert list(t["plant"]) == ["g1", "g2"]
@@ -189,7 +190,7 @@ def test_cli_sweep_joblib_logs_every_job_nested(tmp_path):
     assert all(r.info.status == "FINISHED" for r in runs)
     # an interpolation in an override is resolved in each job, not in the launching process
     assert sorted(r.data.params["plant.seed"] for r in runs) == ["0", "1", "2"]
-    rep = cli("pipeline.report", "--sweep", "latest", "--by", "plant", cwd=tmp_path)
+    rep = cli("pipeline.tools.report", "--sweep", "latest", "--by", "plant", cwd=tmp_path)
     assert rep.returncode == 0, rep.stderr
     rows = [line for line in rep.stdout.splitlines() if line.startswith("|")][2:]
     assert [line.split("|")[1].strip() for line in rows] == ["g1", "g2", "g3"]
@@ -309,10 +310,11 @@ def test_sweep_latest_refuses_a_sweep_without_runs(tmp_path):
     """--sweep latest reads the newest sweep; one whose jobs logged nothing is an error, never the one before."""
     from mlflow.tracking import MlflowClient
 
-    from pipeline.report import runs_frame
-    from pipeline.tracking import prepare
+    from pipeline.config.schema import TrackingSettings
+    from pipeline.tools.report import runs_frame
+    from pipeline.tracking.store import prepare
 
-    uri, exp_id = prepare({"root": str(tmp_path)}, tmp_path)
+    uri, exp_id = prepare(TrackingSettings(root=str(tmp_path)), tmp_path)
     client = MlflowClient(uri)
     old = client.create_run(exp_id, tags={"sweep.overrides": "a", "sweep.dir": "/s/old"})
     client.create_run(exp_id, tags={"mlflow.parentRunId": old.info.run_id, "sweep.dir": "/s/old"})
@@ -328,13 +330,13 @@ def test_minimal_artifacts_keep_the_summary_and_the_controller(run):
     """``artifacts=minimal`` (thousand-job studies): no data files and no figures, the same numbers."""
     from mlflow.tracking import MlflowClient
 
-    from pipeline.tracking import resolve_uri
+    from helpers import store_uri
 
     full, out_full = run("plant=g1", "method=vrft", "data.duration=5")
     doc, out = run("plant=g1", "method=vrft", "data.duration=5", "artifacts=minimal", "plots=true")
     assert sorted(p.name for p in out.iterdir() if p.is_file() and p.suffix != ".log") == [
         "controller.json", "summary.json"]
     assert (out_full / "experiment.csv").exists() and doc["params"] == full["params"]
-    client = MlflowClient(resolve_uri({"root": str(run.store)}, run.store)[0])
+    client = MlflowClient(store_uri(run.store))
     logged = {a.path for a in client.list_artifacts(doc["mlflow_run_id"])}
     assert {"summary.json", "controller.json"} <= logged and "experiment.csv" not in logged

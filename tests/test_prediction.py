@@ -3,23 +3,21 @@ know, its comparison with the simulator's truth, and the input delay that delaye
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
-from methods.base import LoopController, TuningResult
 from methods.core.analysis import loop_margins
 from methods.core.controllers import pid
 from methods.core.errors import ConfigError
 from methods.core.experiment import Experiment
+from methods.core.results import LoopController, TuningResult
+from methods.core.step import step_segment
 from methods.core.transfer import DiscreteTF
 from methods.predict import choose_predictor, predict_loop
 from methods.predict.common import model_figures
 from methods.predict.parametric import fit_oe
 from methods.predict.periodic import period_of
-from methods.core.step import step_segment
-from pipeline.loop import closed_loop
+from pipeline.stages.loop import closed_loop
 from plants.linear import LinearPlant
 
 TS = 0.01
@@ -86,7 +84,7 @@ def test_the_reference_chooses_the_predictor():
 
 def test_unknown_predictor_names_its_key():
     plant = LinearPlant(*G1, sample_time=TS)
-    with pytest.raises(ConfigError, match="validate.predictor: unknown predictor 'oracle'"):
+    with pytest.raises(ConfigError, match="validate.predictor: must be one of auto, .*, got 'oracle'"):
         predict_loop(square_experiment(plant, [0.3, 0.1]), result_for([0.3, 0.1]), "oracle")
 
 
@@ -216,13 +214,14 @@ def test_predictor_none_turns_it_off(run):
 
 def test_bad_predictor_is_a_config_error(run):
     doc, _ = run("validate.predictor=oracle", expect_fail=True)
-    assert doc["error"].startswith("validate.predictor: unknown predictor 'oracle'")
+    assert doc["error"].startswith("validate.predictor: must be one of auto, virtual, periodic, spectral, parametric, "
+                                   "none, got 'oracle'")
 
 
 @pytest.mark.slow
 def test_the_prediction_study_over_ten_seeds():
     """The README's study: G1-G9 + 0.2 s delay, two 40 s experiments, 10 noise seeds."""
-    from pipeline.prediction_study import FIGURES, judge, study
+    from pipeline.tools.prediction_study import FIGURES, judge, study
 
     df = study(seeds=range(10), jobs=2)
     assert len(df) == 9 * 2 * 10 * 2

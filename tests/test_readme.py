@@ -1,57 +1,76 @@
-"""Every command the README shows runs as written, so the README cannot drift from the code.
+"""Every command the README and the docs show runs as written, so they cannot drift from the code.
 
 Single runs run in-process (the Hydra task function on the composed config, as the CLI does), in
-the default suite; the sweeps and the reports that read them run as a user types them, in the
-slow suite, in README order in one folder (a report reads the sweep before it). Every sweep is
-also composed in the default suite, job by job, so a config error in one shows up there too.
+the default suite; the sweeps and the side commands (reports, the bench, the prediction study) run
+as a user types them, in the slow suite, in document order in one folder (a report reads the sweep
+before it). Every sweep is also composed in the default suite, job by job, so a config error in
+one shows up there too.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 import shutil
+import subprocess
 
 import pytest
 
-from helpers import ROOT, Runner, cli, compose
+from helpers import ROOT, Runner, as_typed, compose
 
-#: Commands that are not the pipeline's, run elsewhere: CI installs and runs the suite; servers
-#: (tests/test_cluster.py starts ``python -m pipeline.server`` as the README shows it).
-ELSEWHERE = ("pip ", "python -m pytest", "mlflow ui", "python -m pipeline.server")
+#: The documents whose ``bash`` blocks are run.
+DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+#: The project's commands: ``python -m pipeline`` and the console scripts ``pyproject.toml`` installs.
+SCRIPTS = ("ddtune", "ddtune-report", "ddtune-server", "ddtune-bench", "ddtune-prediction-study")
+#: Commands run elsewhere: CI installs and runs the suite; servers (tests/test_cluster.py starts
+#: ``ddtune-server`` as the docs show it).
+ELSEWHERE = ("ddtune-server",)
 #: Sweeps that need a cluster: composed here; tests/test_cluster.py runs a sweep through each of these launchers.
 CLUSTER = ("hydra/launcher=ray_cluster", "hydra/launcher=slurm")
 
 
-def readme_commands() -> list[list[str]]:
-    """The commands of the README's bash blocks as argument lists (comments and continuations resolved)."""
-    text = (ROOT / "README.md").read_text()
-    out = []
-    for block in re.findall(r"```bash\n(.*?)```", text, re.S):
-        for line in re.sub(r"\\\n\s*", " ", block).splitlines():
-            for part in line.split("&&"):
-                part = part.strip()
-                if part.startswith("python -m pipeline") and not part.startswith(ELSEWHERE):
-                    out.append(shlex.split(part, comments=True))
+def documented_commands() -> list[list[str]]:
+    """The project's commands in the documents' bash blocks, as argument lists (comments and
+    continuations resolved, ``&&`` chains split, each command once, in document order)."""
+    out: list[list[str]] = []
+    for doc in DOCUMENTS:
+        for block in re.findall(r"```bash\n(.*?)```", doc.read_text(), re.S):
+            for line in re.sub(r"\\\n\s*", " ", block).splitlines():
+                for part in line.split("&&"):
+                    argv = shlex.split(part.strip(), comments=True)
+                    module = argv[:2] == ["python", "-m"] and len(argv) > 2 and argv[2].split(".")[0] == "pipeline"
+                    project = module or (bool(argv) and argv[0] in SCRIPTS)
+                    if project and argv[0] not in ELSEWHERE and argv not in out:
+                        out.append(argv)
     return out
 
 
-COMMANDS = readme_commands()
-SINGLE = [c for c in COMMANDS if c[2] == "pipeline" and "-m" not in c[3:]]
-SWEEPS = [c for c in COMMANDS if c[2] == "pipeline" and "-m" in c[3:]]
+def _is_run(argv: list[str]) -> bool:
+    return argv[:3] == ["python", "-m", "pipeline"] or argv[0] == "ddtune"
 
 
-def test_the_readme_shows_commands_of_every_kind():
+def _overrides(argv: list[str]) -> list[str]:
+    return argv[3:] if argv[0] == "python" else argv[1:]
+
+
+COMMANDS = documented_commands()
+SINGLE = [c for c in COMMANDS if _is_run(c) and "-m" not in _overrides(c)]
+SWEEPS = [c for c in COMMANDS if _is_run(c) and "-m" in _overrides(c)]
+
+
+def test_the_documents_show_commands_of_every_kind():
     assert len(SINGLE) >= 12 and len(SWEEPS) >= 8
-    assert any(c[2] == "pipeline.report" for c in COMMANDS) and any(c[2] == "pipeline.bench" for c in COMMANDS)
+    assert any(c[0] == "ddtune-report" for c in COMMANDS) and any(c[0] == "ddtune-bench" for c in COMMANDS)
+    assert any(c[0] == "ddtune-prediction-study" for c in COMMANDS)
 
 
-@pytest.mark.parametrize("command", SINGLE, ids=lambda c: " ".join(c[3:])[:70] or "main job")
-def test_readme_single_run(store, tmp_path, command):
-    """Each single run completes with status ok (exit 0), or exits 1 where the README says it does."""
+@pytest.mark.parametrize("command", SINGLE, ids=lambda c: " ".join(_overrides(c))[:70] or "main job")
+def test_documented_single_run(store, tmp_path, command):
+    """Each single run completes with status ok (exit 0), or exits 1 where the document says it does."""
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     run = Runner(store, tmp_path, pin=False)
-    overrides = command[3:]
+    overrides = _overrides(command)
     if any(o.startswith("fail_on=") for o in overrides):
         doc, _ = run(*overrides, expect_fail=True)
         assert doc["status"] == "ok" and doc["verdict"] in overrides[-1]
@@ -61,10 +80,10 @@ def test_readme_single_run(store, tmp_path, command):
     assert doc["verdict"] == "improved", doc["reasons"]
 
 
-@pytest.mark.parametrize("command", SWEEPS, ids=lambda c: " ".join(c[3:])[:70])
-def test_readme_sweep_composes(command):
+@pytest.mark.parametrize("command", SWEEPS, ids=lambda c: " ".join(_overrides(c))[:70])
+def test_documented_sweep_composes(command):
     """The first job of each sweep composes (the whole sweep runs in the slow suite)."""
-    overrides = [first_job(o) for o in command[3:] if o != "-m" and not o.startswith("hydra")]
+    overrides = [first_job(o) for o in _overrides(command) if o != "-m" and not o.startswith("hydra")]
     assert compose(overrides)
 
 
@@ -80,12 +99,13 @@ def first_job(override: str) -> str:
 
 @pytest.mark.slow
 @pytest.mark.cli
-def test_readme_sweeps_and_reports_run_as_written(tmp_path):
+def test_documented_sweeps_and_side_commands_run_as_written(tmp_path):
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     for command in COMMANDS:
         if command in SINGLE or any(c in command for c in CLUSTER):
             continue
-        res = cli(*command[2:], cwd=tmp_path, timeout=1800)
+        res = subprocess.run(as_typed(command), cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
         assert res.returncode == 0, (" ".join(command), res.stderr[-2000:])
-        if command[2] == "pipeline.report":
+        if command[0] == "ddtune-report":
             assert ("workflowType=machine_learning" if "--ui" in command else "|") in res.stdout, " ".join(command)

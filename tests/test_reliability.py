@@ -42,7 +42,7 @@ def tables(db: Path) -> set[str]:
 
 # -- the store: created once, under a lock ---------------------------------------------------------------
 @pytest.mark.cli
-@pytest.mark.parametrize("n", [pytest.param(2, marks=pytest.mark.slow), 4])
+@pytest.mark.parametrize("n", [2, pytest.param(4, marks=pytest.mark.slow)])  # (4 at once: the slow suite)
 def test_simultaneous_launches_into_a_new_store_are_all_tracked(tmp_path, n):
     procs = [launch(*QUICK, f"seed={i}", f"hydra.run.dir=run{i}", cwd=tmp_path) for i in range(n)]
     outs = [p.communicate(timeout=300) for p in procs]
@@ -57,7 +57,7 @@ def test_simultaneous_launches_into_a_new_store_are_all_tracked(tmp_path, n):
 
 
 def test_a_half_created_store_is_created_again_and_one_with_runs_refused(tmp_path):
-    from pipeline.tracking import TrackingError, ensure_experiment
+    from pipeline.tracking.store import TrackingError, ensure_experiment
 
     db = tmp_path / "mlflow.db"
     with sqlite3.connect(db) as con:  # what an interrupted migration leaves behind
@@ -74,7 +74,7 @@ def test_a_half_created_store_is_created_again_and_one_with_runs_refused(tmp_pat
 
 
 def test_report_on_a_broken_store_is_one_line(tmp_path, capsys):
-    from pipeline.report import main
+    from pipeline.tools.report import main
 
     db = tmp_path / "mlflow.db"
     db.write_text("not a database")
@@ -193,7 +193,7 @@ def _answers(urllib_request, uri: str) -> bool:
     try:
         with urllib_request.urlopen(uri + "/health", timeout=1) as reply:
             return reply.status == 200
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001 - refused, reset or timed out: not up
         return False
 
 
@@ -221,21 +221,27 @@ def test_an_interrupted_run_is_killed_not_running(tmp_path, sig):
 
 
 @pytest.mark.cli
-def test_a_run_killed_hard_is_closed_at_the_next_launch_and_left_out_of_reports(tmp_path):
+def test_a_run_killed_hard_is_closed_at_the_next_launch_and_left_out_of_reports(tmp_path, monkeypatch, capsys, caplog):
+    """kill -9 of a job as a user's process; the next job (here in this process, the same code a launch
+    runs) closes its run as KILLED and the reports leave it out."""
+    from helpers import Runner
+    from pipeline.tools.report import main
+
     proc = launch(*LONG, "hydra.run.dir=job", cwd=tmp_path)
     assert wait_for(lambda: _started(tmp_path / "job"), timeout=120)
     proc.kill()
     proc.communicate(timeout=30)
     db = tmp_path / "outputs" / "mlflow.db"
     assert [s for s, _ in runs(db)] == ["RUNNING"]
-    res = cli("pipeline", *QUICK, cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert "closed 1 run(s) left RUNNING by a process that was killed" in res.stdout + res.stderr
+    doc, _ = Runner(tmp_path / "outputs", tmp_path)(*QUICK)
+    assert doc["status"] == "ok"
+    assert "closed 1 run(s) left RUNNING by a process that was killed" in caplog.text
     assert sorted(s for s, _ in runs(db)) == ["FINISHED", "KILLED"]
-    rep = cli("pipeline.report", cwd=tmp_path)
-    assert rep.returncode == 0 and "left out: 1 killed run(s)" in rep.stderr
-    rep = cli("pipeline.report", "--include-failed", cwd=tmp_path)
-    assert "killed×1" in rep.stdout
+
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert main([]) == 0 and "left out: 1 killed run(s)" in capsys.readouterr().err
+    assert main(["--include-failed"]) == 0 and "killed×1" in capsys.readouterr().out
 
 
 @pytest.mark.cli
@@ -311,8 +317,8 @@ def test_frit_accepts_a_reference_model_it_never_inverts(run):
     assert doc["status"] == "ok", doc["error"]
 
 
-def test_the_readme_names_every_fault():
-    text = (ROOT / "README.md").read_text()
+def test_the_docs_name_every_fault():
+    text = (ROOT / "docs" / "errors.md").read_text()
     section = text.split("## Failure behaviour", 1)[1].split("\n## ", 1)[0]
     for fault in ("simultaneous", "server", "SIGTERM", "kill -9", "full", "tracking.required", "KILLED"):
         assert fault in section, fault

@@ -13,11 +13,10 @@ from helpers import compose
 
 def _streams_of_a_run(seed: int) -> dict[str, np.ndarray]:
     """What each consumer of one run draws: the data signal, the noise of every run, the optimiser's."""
-    from pipeline.compose import build
+    from pipeline import config
 
-    cfg = compose(["plant=g2", "data=white_noise", "plant.noise_std=0.1", "acquire.loop=open", "acquire.repeats=3",
-                   "validate.repeats=2", "method.instrument=repeat", "optimiser=cmaes", f"seed={seed}"])
-    comps = build(cfg)
+    comps = config.load(["plant=g2", "data=white_noise", "plant.noise_std=0.1", "acquire.loop=open", "acquire.repeats=3",
+                         "validate.repeats=2", "method.instrument=repeat", "optimiser=cmaes", f"seed={seed}"]).components
     ts = comps.plant.sample_time
     x = comps.source.generate(ts)[1]
     n, s = x.size, comps.streams

@@ -8,8 +8,8 @@ import itertools
 import pytest
 from mlflow.tracking import MlflowClient
 
-from pipeline import ui
-from pipeline.tracking import resolve_uri
+from helpers import store_uri
+from pipeline.record import names as ui
 
 
 def test_table1_job_names_are_unique_and_name_case_and_method():
@@ -47,7 +47,7 @@ def test_rounding_keeps_the_significant_digits():
 
 def test_a_run_carries_names_params_metrics_description_provenance_and_its_data(run):
     doc, out = run("plant=g1", "method=vrft", "data.duration=20", "plant.noise_std=0.001")
-    client = MlflowClient(resolve_uri({"root": str(run.store)}, run.store)[0])
+    client = MlflowClient(store_uri(run.store))
     mr = client.get_run(doc["mlflow_run_id"])
     assert mr.info.run_name == "vrft · g1 · step"
     params = mr.data.params
@@ -74,7 +74,7 @@ def test_a_run_carries_names_params_metrics_description_provenance_and_its_data(
 
 def test_vtiger_runs_have_a_tracking_error_and_their_own_criterion(run):
     doc, _ = run("plant=g1", "method=vtiger", "data.duration=30", "optimiser.iters=20", "optimiser.n_particles=10")
-    client = MlflowClient(resolve_uri({"root": str(run.store)}, run.store)[0])
+    client = MlflowClient(store_uri(run.store))
     mr = client.get_run(doc["mlflow_run_id"])
     assert mr.data.metrics["J_track"] > 0 and "J_criterion" in mr.data.metrics
     assert mr.data.tags["criterion"].startswith("virtual settling time")

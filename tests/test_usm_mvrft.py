@@ -10,16 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from helpers import cli, ideal_usm_case
-from methods.core.controllers import pid
+from methods.core.analysis import stable_polynomials
 from methods.core.deadzone import DeadZoneCompensator, compensate, dead_zone
 from methods.core.errors import ConfigError
-from methods.core.analysis import stable_polynomials
 from methods.mvrft import ModifiedVRFTD
 from methods.optim.cmaes import CMAES
-from methods.core.transfer import DiscreteTF, discretise
-from methods.core.experiment import Experiment
-from methods.core.analysis import characteristic_polynomial
-from pipeline.loop import closed_loop
 from plants.usm import UltrasonicMotor, check_schedule
 
 TS = 1e-3
@@ -80,7 +75,6 @@ def test_default_run_is_case1_of_the_paper(run):
     assert m["J"] < m["J0"] / 20
     assert abs(m["a_hat"] - 30.0) <= 3.0
     assert set(doc["params"]) == {"KP", "KI", "KD", "a"}
-    from pipeline.tracking import resolve_uri  # noqa: F401  (the run is in MLflow)
     assert run.mlflow_run(doc["mlflow_run_id"]).data.metrics["a_hat"] == pytest.approx(m["a_hat"], rel=1e-5)
 
 
@@ -120,7 +114,7 @@ def test_short_table1_sweep_composes_and_runs(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     docs = [json.loads(p.read_text()) for p in sorted(tmp_path.glob("outputs/multirun/*/*/*/summary.json"))]
     assert len(docs) == 4 and all(d["status"] == "ok" for d in docs)
-    rep = cli("pipeline.report", "table1", "--sweep", "latest", cwd=tmp_path)
+    rep = cli("pipeline.tools.report", "table1", "--sweep", "latest", cwd=tmp_path)
     assert rep.returncode == 0, rep.stderr
     lines = rep.stdout.splitlines()
     assert lines[0].startswith("| J: simulated (paper) | Case 1 | Case 6 |")

@@ -1,10 +1,6 @@
-"""A completed run says whether its result is any good (pipeline.verdict)."""
+"""A completed run says whether its result is any good (pipeline.stages.verdict)."""
 
 from __future__ import annotations
-
-import pytest
-
-from helpers import ROOT
 
 
 def test_an_unstable_tuned_loop(run):

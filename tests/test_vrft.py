@@ -10,11 +10,11 @@ from scipy import signal
 
 from methods.core.controllers import LinearController, pid
 from methods.core.errors import ConfigError, DataError
-from methods.optim.least_squares import LeastSquares
+from methods.core.experiment import Experiment
 from methods.core.reference import ReferenceModel
 from methods.core.transfer import DiscreteTF
+from methods.optim.least_squares import LeastSquares
 from methods.vrft import VRFT, ar_whitening_filter
-from methods.core.experiment import Experiment
 
 
 def experiment(u, y, ts, y_iv=None):
@@ -261,7 +261,7 @@ def test_population_optimiser_finds_the_bounded_least_squares_solution():
 
 
 def _g1_closed_loop(n=3000, ts=0.01):
-    from pipeline.loop import closed_loop
+    from pipeline.stages.loop import closed_loop
     from plants.linear import LinearPlant
 
     plant = LinearPlant([64.0], [1, 8, 24, 32, 16], sample_time=ts)
@@ -325,9 +325,10 @@ def test_seed_study_of_least_squares_bias_and_instruments(tmp_path):
     of the noise-free θ."""
     import json
 
-    from helpers import cli, compose
-    from pipeline.acquire import AcquireSettings, acquire
-    from pipeline.compose import build
+    from helpers import cli
+    from pipeline import config
+    from pipeline.config.schema import AcquireSettings
+    from pipeline.stages.acquire import acquire
 
     sigma = 0.02
     res = cli("pipeline", "-m", *STUDY, f"plant.noise_std={sigma}", f"seed={','.join(map(str, range(20)))}",
@@ -339,7 +340,7 @@ def test_seed_study_of_least_squares_bias_and_instruments(tmp_path):
         overrides = (p.parent / ".hydra" / "overrides.yaml").read_text()
         inst = next(k for k in est if f"method.instrument={k}" in overrides)
         est[inst].append(list(json.loads(p.read_text())["params"].values()))
-    comps = build(compose([*STUDY, "plant.noise_std=0"]))
+    comps = config.load([*STUDY, "plant.noise_std=0"]).components
     c = comps.controller_factory(ts=0.01)
     free_exp = acquire(comps.plant, comps.source, c, None, AcquireSettings(loop="open"), comps.streams)
     free = comps.method.tune(free_exp, c, LeastSquares()).theta

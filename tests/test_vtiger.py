@@ -12,17 +12,16 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from helpers import cli
+from methods.core.analysis import closed_loop_poles, frequency_margins
+from methods.core.bounds import Bounds
 from methods.core.controllers import pid
 from methods.core.errors import ConfigError
-from methods.core.analysis import frequency_margins
-from methods.core.bounds import Bounds
+from methods.core.experiment import Experiment
 from methods.core.problem import Problem
 from methods.core.step import step_figures
 from methods.optim.pso import PSO
 from methods.vtiger import periodic_extension, tail_continuation, virtual_response
-from methods.core.experiment import Experiment
-from methods.core.analysis import closed_loop_poles
-from pipeline.loop import closed_loop
+from pipeline.stages.loop import closed_loop
 from plants.linear import LinearPlant
 
 TS = 0.01
@@ -116,7 +115,7 @@ def test_pso_deterministic_bounded_and_quiet(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     root = logging.getLogger()
     handlers = list(root.handlers)
-    cost = lambda x: np.sum((x - np.array([0.3, -0.2])) ** 2, axis=1)  # noqa: E731
+    cost = lambda x: np.sum((x - np.array([0.3, -0.2])) ** 2, axis=1)
     b = Bounds(np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
     problem = Problem("test", ("x0", "x1"), np.zeros(2), bounds=b, cost=cost)
     a = PSO(n_particles=20, iters=40, seed=3).solve(problem)
@@ -319,7 +318,7 @@ def test_true_output_is_the_measurement_without_its_noise():
 @pytest.mark.parametrize("overrides,match", [
     (["method.steady_window_s=-1"], "method.steady_window_s: must be a positive number"),
     (["method.steady_window_s=30"], "method.steady_window_s: 30.0 s is longer than the data"),
-    (["method.max_frf_error=0"], "method.max_frf_error: must be positive"),
+    (["method.max_frf_error=0"], "method.max_frf_error: must be a positive number, got 0"),
 ])
 def test_vtiger_noise_options_bad_input(run, capsys, overrides, match):
     doc, _ = run("plant=g1", "method=vtiger", "data.duration=20", "optimiser.iters=2", *overrides, expect_fail=True)
@@ -328,7 +327,7 @@ def test_vtiger_noise_options_bad_input(run, capsys, overrides, match):
 def test_nyquist_count_tells_stable_loops_of_an_unstable_plant():
     """G unstable (one pole at s = 1): the encirclements of -1 by G(jw)K(jw) from the data decide
     closed-loop stability exactly as the true closed-loop poles do."""
-    from methods.vtiger import VTiger
+    from methods.vtiger.method import VTiger
 
     plant = LinearPlant([2.0], [0.5, 0.5, -1.0], sample_time=TS)  # 2 / ((s - 1)(0.5 s + 1))
     theta0 = np.array([2.0, 1.0, 0.3])
@@ -336,7 +335,7 @@ def test_nyquist_count_tells_stable_loops_of_an_unstable_plant():
     exp = Experiment(ts=TS, t=np.arange(3000) * TS, r=np.ones(3000), u=d.u, y=d.y)
     pop = theta0 * np.random.default_rng(0).uniform(0, 3, (200, 3))
     vt = VTiger(open_loop_unstable_poles=1)
-    ev = vt.evaluate(vt.prepare(exp, pid(TS)), pop, precise=True)
+    ev = vt.evaluate(vt.step.prepare(exp, pid(TS)), pop, precise=True)
     true = np.array([np.abs(closed_loop_poles(plant.model, pid(TS).tf(t))).max() < 1 for t in pop])
     assert 0.05 < 1 - true.mean() < 0.95  # both kinds are there
     np.testing.assert_array_equal(ev["ok"], true)
@@ -345,11 +344,11 @@ def test_nyquist_count_tells_stable_loops_of_an_unstable_plant():
 def test_optimiser_path_gives_the_precise_figures_and_skips_loops_without_margins():
     """The search's block-wise single-precision figures are the double-precision ones, and
     candidates failing the margins get no time response (NaN) and rank below all that pass."""
-    from methods.vtiger import VTiger
+    from methods.vtiger.method import VTiger
 
     vt = VTiger()
     pop = ZN * np.random.default_rng(1).uniform(0.0, 2.0, (40, 3))
-    model = vt.prepare(_exp, pid(TS))
+    model = vt.step.prepare(_exp, pid(TS))
     fast = vt.evaluate(model, pop)
     slow = vt.evaluate(model, pop, precise=True)
     timed = fast["timed"]

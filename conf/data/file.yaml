@@ -1,7 +1,7 @@
 # A column of a CSV file (with a time column t) replayed into a simulated plant: a logged reference
 # (closed loop) or input (open loop, data.column=u).
 #   python -m pipeline plant=g1 data=file data.path=run1.csv
-_target_: pipeline.signals.FileSignal
+_target_: pipeline.data.sources.FileSignal
 path: null
 column: r
 resample: false           # true: interpolate onto the plant's sampling time when the file's differs

@@ -1,5 +1,5 @@
 # Broadband binary input for open-loop VRFT (acquire.loop=open).
-_target_: pipeline.signals.PRBS
+_target_: pipeline.data.sources.PRBS
 amplitude: 1.0
 hold: 10                  # samples per bit
 seed: ${seed}

@@ -1,4 +1,4 @@
-_target_: pipeline.signals.Square
+_target_: pipeline.data.sources.Square
 amplitude: 1.0
 period: 10.0
 start: 0.0

@@ -1,4 +1,4 @@
-_target_: pipeline.signals.Step
+_target_: pipeline.data.sources.Step
 amplitude: 1.0
 start: 0.0
 duration: 30.0

@@ -1,4 +1,4 @@
-_target_: pipeline.signals.WhiteNoise
+_target_: pipeline.data.sources.WhiteNoise
 amplitude: 1.0            # standard deviation
 seed: ${seed}
 start: 0.0

@@ -1,7 +1,7 @@
 # @package _global_
 # Table 1 of the M-VRFT-D paper: seven cases x {VRFT, M-VRFT, M-VRFT-D} on the loaded USM.
 #   python -m pipeline -m experiment=table1                     (add hydra/launcher=joblib for 2 workers)
-#   python -m pipeline.report table1 --sweep latest
+#   ddtune-report table1 --sweep latest
 defaults:
   - override /plant: usm_load
   - override /method: mvrft_d

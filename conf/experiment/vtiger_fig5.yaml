@@ -2,7 +2,7 @@
 # Fig. 5 of the V-Tiger paper: for G1, the virtual-response error against the length
 # of the step data used (15, 12, 9, 6, 3 s), with the paper's plain periodic extension (hold: 0).
 #   python -m pipeline -m experiment=vtiger_fig5
-#   python -m pipeline.report --sweep latest --by method.length_s
+#   ddtune-report --sweep latest --by method.length_s
 defaults:
   - override /plant: g1
   - override /method: vtiger

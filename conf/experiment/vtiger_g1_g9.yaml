@@ -2,7 +2,7 @@
 # Section 3 of the V-Tiger paper: G1-G9, ts = 0.01 s, a 100 s step experiment with
 # the Ziegler-Nichols PID of eq (22), V-Tiger by PSO (40 particles x 60 iterations) within 0 .. 2x ZN.
 #   python -m pipeline -m experiment=vtiger_g1_g9
-#   python -m pipeline.report vtiger --sweep latest
+#   ddtune-report vtiger --sweep latest
 defaults:
   - override /plant: g1
   - override /method: vtiger

@@ -4,7 +4,7 @@ defaults:
   - override /optimiser@_global_.optimiser: pso
   - _self_
 
-_target_: methods.vtiger.VTiger
+_target_: methods.vtiger.method.VTiger
 max_overshoot_pct: 3.0
 min_gain_margin_db: 3.0
 min_phase_margin_deg: 20.0

@@ -4,7 +4,7 @@ defaults:
   - override /data@_global_.data: null      # the data come from plant.path
   - _self_
 
-_target_: pipeline.recorded.RecordedData
+_target_: pipeline.data.recorded.RecordedData
 path: null
 name: null                # default: the file's stem
 loop: closed              # how the data was taken (closed loop with the initial controller, or open)

@@ -1,9 +1,9 @@
 """``hydra/launcher=ray`` and ``ray_cluster``: Hydra's Ray launcher, awaiting every job of a sweep
-(see :mod:`pipeline.launchers`). Without the ``ray`` extra installed this module defines nothing."""
+(see :mod:`pipeline.tracking.launchers`). Without the ``ray`` extra installed this module defines nothing."""
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 try:
     from hydra_plugins.hydra_ray_launcher.ray_launcher import RayLauncher as _PluginRayLauncher
@@ -17,6 +17,6 @@ if _PluginRayLauncher is not None:
         """Every job submitted at once and every one awaited; a job whose worker was lost fails alone."""
 
         def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> Sequence[JobReturn]:
-            from pipeline.launchers import launch_all
+            from pipeline.tracking.launchers import launch_all
 
             return launch_all(self, job_overrides, initial_job_idx)

@@ -15,10 +15,18 @@ import warnings
 
 import numpy as np
 
+from methods.core.errors import ConfigError
 from methods.core.transfer import DiscreteTF
 
-__all__ = ["stable_polynomials", "zeros_inside", "characteristic_polynomial", "closed_loop_poles",
-           "frequency_margins", "loop_margins", "nyquist_encirclements"]
+__all__ = [
+    "characteristic_polynomial",
+    "closed_loop_poles",
+    "frequency_margins",
+    "loop_margins",
+    "nyquist_encirclements",
+    "stable_polynomials",
+    "zeros_inside",
+]
 
 
 def stable_polynomials(p: np.ndarray, margin: float = 0.0) -> np.ndarray:
@@ -65,6 +73,16 @@ def closed_loop_poles(g: DiscreteTF, c: DiscreteTF) -> np.ndarray:
     """Poles of the loop of plant ``g`` and feedback controller ``c``."""
     p = np.trim_zeros(characteristic_polynomial(g, c), "b")
     return np.roots(p) if p.size > 1 else np.array([])
+
+
+def require_stabilising(g: DiscreteTF, c: DiscreteTF, key: str) -> None:
+    """Refuse a controller ``c`` that does not stabilise the plant model ``g`` (its closed-loop
+    poles on or outside the unit circle), naming the config ``key`` of its gains."""
+    poles = closed_loop_poles(g, c)
+    radius = float(np.max(np.abs(poles))) if poles.size else 0.0
+    if radius >= 1.0 + 1e-9:
+        raise ConfigError(key, f"the initial controller does not stabilise the plant (closed-loop pole radius "
+                               f"{radius:.4f})")
 
 
 def frequency_margins(loop: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -7,8 +7,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -47,15 +48,15 @@ class Bounds:
     def contains(self, x: np.ndarray) -> bool:
         return bool(np.all(x >= self.lb) and np.all(x <= self.ub))
 
-    def subset(self, mask: np.ndarray) -> "Bounds":
+    def subset(self, mask: np.ndarray) -> Bounds:
         return Bounds(self.lb[mask], self.ub[mask])
 
-    def append(self, lo: float, hi: float) -> "Bounds":
+    def append(self, lo: float, hi: float) -> Bounds:
         """These bounds with one more parameter in [lo, hi]."""
         return Bounds(np.append(self.lb, lo), np.append(self.ub, hi))
 
     @classmethod
-    def from_config(cls, spec: Mapping[str, Any] | None, names: Sequence[str], key: str = "bounds") -> "Bounds | None":
+    def from_config(cls, spec: Mapping[str, Any] | None, names: Sequence[str], key: str = "bounds") -> Bounds | None:
         """Bounds from ``{lb, ub}``, each a list (one value per name) or a name→value map.
 
         Missing names in a map are unbounded on that side.

@@ -21,13 +21,16 @@ Presets give the PID of each paper in its own discretisation:
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from methods.core.errors import ConfigError
+from methods.core import checks
 from methods.core.bounds import Bounds
+from methods.core.errors import ConfigError
 from methods.core.transfer import DiscreteTF, discretise, tf_from_config
 
 
@@ -91,16 +94,15 @@ class LinearController:
         """Numerators of C for one θ (shape (n,)) or a population (shape (P, n))."""
         return np.asarray(theta, dtype=float) @ self.numerator_matrix
 
-    def tf(self, theta: Sequence[float]) -> DiscreteTF:
+    def tf(self, theta: ArrayLike) -> DiscreteTF:
         """The controller C(z, θ) as one transfer function."""
-        theta = self.check_theta(theta)
-        return DiscreteTF(self.numerators(theta), self.denominator, self.ts)
+        return DiscreteTF(self.numerators(self.check_theta(theta)), self.denominator, self.ts)
 
     def regressors(self, e: np.ndarray) -> np.ndarray:
         """βᵢ(z) e(k) for every basis function: shape (N, n_params), from rest."""
         return np.stack([b.filter(e) for b in self.basis], axis=-1)
 
-    def check_theta(self, theta: Sequence[float] | Mapping[str, float], key: str = "theta") -> np.ndarray:
+    def check_theta(self, theta: ArrayLike | Mapping[str, float], key: str = "theta") -> np.ndarray:
         """Return θ as an array, from a list or a name→value mapping, checking its length and names."""
         if isinstance(theta, Mapping):
             unknown = [k for k in theta if k not in self.names]
@@ -120,10 +122,11 @@ class LinearController:
             raise ConfigError(key, f"gains must be finite, got {arr.tolist()}")
         return arr
 
-    def named(self, theta: Sequence[float]) -> dict[str, float]:
-        return {k: float(v) for k, v in zip(self.names, theta)}
+    def named(self, theta: ArrayLike) -> dict[str, float]:
+        """θ as a name → value map."""
+        return {k: float(v) for k, v in zip(self.names, np.asarray(theta, dtype=float), strict=True)}
 
-    def to_dict(self, theta: Sequence[float]) -> dict[str, Any]:
+    def to_dict(self, theta: ArrayLike) -> dict[str, Any]:
         """JSON form of the tuned controller: gains, basis and the resulting transfer function."""
         return {
             "kind": self.kind,
@@ -168,7 +171,7 @@ def _common_denominator(basis: Sequence[DiscreteTF]) -> tuple[np.ndarray, np.nda
     for f in factors:
         den = np.convolve(den, f)
     nums = []
-    for b, mine in zip(basis, parts):
+    for b, mine in zip(basis, parts, strict=True):
         whole = {m for m in mine if isinstance(m, int)}
         rest = np.array([1.0])
         for k, f in enumerate(factors):
@@ -230,12 +233,13 @@ def pid(ts: float, form: str = "backward", terms: str = "PID", tau: float = 0.1,
         raise ConfigError("terms", f"expected a combination of P, I, D, got {terms!r}")
     one = DiscreteTF.gain(1.0, ts)
     if form == "velocity":
-        table = {"P": one, "I": DiscreteTF([1.0], [1.0, -1.0], ts), "D": DiscreteTF([1.0, -1.0], [1.0], ts)}
+        table = {"P": one, "I": DiscreteTF(np.array([1.0]), np.array([1.0, -1.0]), ts),
+                 "D": DiscreteTF(np.array([1.0, -1.0]), np.array([1.0]), ts)}
     elif form == "backward":
-        table = {"P": one, "I": DiscreteTF([ts], [1.0, -1.0], ts), "D": DiscreteTF([1 / ts, -1 / ts], [1.0], ts)}
+        table = {"P": one, "I": DiscreteTF(np.array([ts]), np.array([1.0, -1.0]), ts),
+                 "D": DiscreteTF(np.array([1 / ts, -1 / ts]), np.array([1.0]), ts)}
     elif form == "filtered":
-        if not tau > 0:
-            raise ConfigError("tau", f"derivative filter time constant must be positive, got {tau}")
+        checks.positive(tau, "tau", unit="seconds")  # the derivative filter's time constant
         table = {"P": one, "I": discretise(np.array([1.0]), np.array([1.0, 0.0]), ts, discretisation),
                  "D": discretise(np.array([1.0, 0.0]), np.array([tau, 1.0]), ts, discretisation)}
     else:
@@ -249,8 +253,7 @@ def pid(ts: float, form: str = "backward", terms: str = "PID", tau: float = 0.1,
 
 def fir(ts: float, order: int = 2, prefix: str = "a", bounds: Mapping[str, Any] | None = None) -> LinearController:
     """FIR controller a₀ + a₁z⁻¹ + … + a_n z⁻ⁿ (``order`` + 1 parameters)."""
-    if not isinstance(order, int) or order < 0:
-        raise ConfigError("order", f"must be a non-negative whole number, got {order!r}")
+    checks.whole(order, "order", 0)
     names = tuple(f"{prefix}{i}" for i in range(order + 1))
     return LinearController(tuple(DiscreteTF.delay(i, ts) for i in range(order + 1)), names, kind="fir",
                             bounds=Bounds.from_config(bounds, names))

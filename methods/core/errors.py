@@ -9,7 +9,11 @@ pipeline prefixes the config group (``plant``) with :meth:`ConfigError.within`.
 from __future__ import annotations
 
 
-class ConfigError(ValueError):
+class UserError(Exception):
+    """An error whose message is written for the user, in one line (no type name is added to it)."""
+
+
+class ConfigError(UserError, ValueError):
     """A configuration value, data file or data set that cannot be used.
 
     Parameters
@@ -25,7 +29,7 @@ class ConfigError(ValueError):
         self.message = message
         super().__init__(f"{key}: {message}" if key else message)
 
-    def within(self, prefix: str) -> "ConfigError":
+    def within(self, prefix: str) -> ConfigError:
         """Return the same error with ``prefix`` prepended to its key."""
         if not prefix:
             return self
@@ -37,3 +41,12 @@ class ConfigError(ValueError):
 
 class DataError(ConfigError):
     """Data that a method cannot use (NaN, too short, not persistently exciting, ...)."""
+
+
+def one_line(err: BaseException) -> str:
+    """The one line a user reads of an error: the message of a :class:`UserError` (``key: message``
+    for a config error), else ``Type: first line``."""
+    text = str(err).strip().splitlines()
+    if isinstance(err, UserError):
+        return text[0] if text else type(err).__name__
+    return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")

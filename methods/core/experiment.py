@@ -66,6 +66,6 @@ class Experiment:
             return self.u, self.y
         return self.u_runs.mean(axis=0), self.y_runs.mean(axis=0)
 
-    def with_(self, **changes: Any) -> "Experiment":
+    def with_(self, **changes: Any) -> Experiment:
         """A copy with some fields replaced."""
         return replace(self, **changes)

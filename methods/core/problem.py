@@ -16,15 +16,17 @@ removes them before the search and :meth:`Problem.expand` puts them back.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from methods.core.bounds import Bounds
+from methods.core.controllers import LinearController
 from methods.core.errors import ConfigError, DataError
 
-__all__ = ["BatchCost", "PENALTY", "Problem", "Regression", "check_excitation", "finite_costs"]
+__all__ = ["PENALTY", "BatchCost", "Problem", "Regression", "check_excitation", "finite_costs"]
 
 BatchCost = Callable[[np.ndarray], np.ndarray]
 
@@ -45,13 +47,13 @@ def finite_costs(costs: np.ndarray) -> np.ndarray:
 def check_excitation(phi: np.ndarray, names: Sequence[str], rcond: float = RCOND, data_key: str = "data") -> None:
     """Raise :class:`DataError` if the columns of Φ are dependent (data not persistently exciting)."""
     norms = np.linalg.norm(phi, axis=0)
-    dead = [names[i] for i in np.flatnonzero(norms == 0)]
+    dead = [names[int(i)] for i in np.flatnonzero(norms == 0)]
     if dead:
         raise DataError(data_key, f"data is not persistently exciting: the regressor of {', '.join(dead)} is zero")
     s = np.linalg.svd(phi / norms, compute_uv=False)
     if s[-1] < rcond * s[0]:
         _, _, vt = np.linalg.svd(phi / norms, full_matrices=False)
-        involved = [names[i] for i in np.flatnonzero(np.abs(vt[-1]) > 0.1)]
+        involved = [names[int(i)] for i in np.flatnonzero(np.abs(vt[-1]) > 0.1)]
         raise DataError(data_key, f"data is not persistently exciting for the controller class: "
                                   f"regressors of {', '.join(involved)} are linearly dependent "
                                   f"(singular value ratio {s[-1] / s[0]:.1e} < {rcond:g})")
@@ -93,11 +95,12 @@ class Regression:
 
         return cost
 
-    def restrict(self, free: np.ndarray, fixed_values: np.ndarray) -> "Regression":
+    def restrict(self, free: np.ndarray, fixed_values: np.ndarray) -> Regression:
         """The regression in the free parameters, the fixed ones moved to the target."""
         t = self.target - self.phi[:, ~free] @ fixed_values
         z = None if self.instruments is None else self.instruments[:, free]
-        return Regression(self.phi[:, free], t, z, tuple(n for n, f in zip(self.names, free) if f), self.data_key)
+        names = tuple(n for n, f in zip(self.names, free, strict=False) if f)  # (a regression may have no names)
+        return Regression(self.phi[:, free], t, z, names, self.data_key)
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,6 +124,9 @@ class Problem:
         Config key of the start point, named when it lies outside the bounds; a mapping gives the
         key of each parameter that has its own (e.g. ``{"a": "method.a0"}``), the others
         ``acquire.initial_params``.
+    controller : LinearController or None
+        The controller parameterisation the parameters belong to (their first
+        ``controller.n_params``); the default :meth:`methods.base.OfflineMethod.result` builds C(θ) from it.
     context : object
         The method's own prepared data, read back only by that method's ``result``.
     """
@@ -132,6 +138,7 @@ class Problem:
     cost: BatchCost | None = None
     regression: Regression | None = None
     x0_key: str | Mapping[str, str] = "acquire.initial_params"
+    controller: LinearController | None = None
     context: Any = None
     _fixed: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
@@ -151,12 +158,12 @@ class Problem:
         """Mask of the parameters fixed by lb = ub."""
         return np.zeros(self.n, dtype=bool) if self.bounds is None else self.bounds.fixed
 
-    def restrict(self) -> "Problem":
+    def restrict(self) -> Problem:
         """The same problem in the free parameters only (lb < ub); itself if none is fixed."""
         fixed = self.fixed()
-        if not fixed.any():
+        if self.bounds is None or not fixed.any():
             return self
-        free = ~fixed
+        free, cost_of = ~fixed, self.cost
         values = self.bounds.lb[fixed]
         full = np.array(self.x0, dtype=float)
 
@@ -167,9 +174,9 @@ class Problem:
             out[:, fixed] = values
             return out
 
-        cost = None if self.cost is None else (lambda x: self.cost(expand(x)))
+        cost = None if cost_of is None else (lambda x: cost_of(expand(x)))
         reg = None if self.regression is None else self.regression.restrict(free, values)
-        return replace(self, names=tuple(n for n, f in zip(self.names, free) if f), x0=full[free],
+        return replace(self, names=tuple(n for n, f in zip(self.names, free, strict=True) if f), x0=full[free],
                        bounds=self.bounds.subset(free), cost=cost, regression=reg, _fixed=(free, values))
 
     def expand(self, x: np.ndarray) -> np.ndarray:

@@ -26,8 +26,9 @@ True
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from scipy import signal
@@ -58,7 +59,8 @@ class ReferenceModel:
         if self.inverse not in ("causal", "noncausal"):
             raise ConfigError(f"{self.key}.inverse", f"expected causal or noncausal, got {self.inverse!r}")
         if not self.tf.is_stable():
-            raise ConfigError(self.key, f"reference model M(z) is not stable: poles {np.round(self.tf.poles, 6).tolist()}")
+            poles = np.round(self.tf.poles, 6).tolist()
+            raise ConfigError(self.key, f"reference model M(z) is not stable: poles {poles}")
         if not np.any(self.tf.b):
             raise ConfigError(self.key, "reference model is zero")
 
@@ -79,7 +81,7 @@ class ReferenceModel:
 
     @classmethod
     def from_config(cls, spec: Mapping[str, Any] | DiscreteTF, ts: float,
-                    key: str = "method.reference_model") -> "ReferenceModel":
+                    key: str = "method.reference_model") -> ReferenceModel:
         tf = tf_from_config(spec, ts, key=key)
         inverse = spec.get("inverse", "causal") if isinstance(spec, Mapping) else "causal"
         return cls(tf, inverse=inverse or "causal", key=key)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["step_figures", "step_info", "steady_state_problems", "step_index", "step_segment"]
+__all__ = ["steady_state_problems", "step_figures", "step_index", "step_info", "step_segment"]
 
 
 def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold: float = 0.02,
@@ -32,11 +32,12 @@ def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold:
         y = y - baseline
     p, n = y.shape
     tail = tail or max(3, n // 50)
-    final = y[:, -tail:].mean(axis=1) if final is None else np.full(p, float(final))
+    levels = y[:, -tail:].mean(axis=1) if final is None else np.full(p, float(final))
     with np.errstate(all="ignore"):
-        peak = np.where(final >= 0, y.max(axis=1), -y.min(axis=1))  # max of sign(final)·y
-        overshoot = np.where(np.abs(peak) > np.abs(final), 100 * (np.abs(peak) - np.abs(final)) / np.abs(final), 0.0)
-        dev = np.divide(y, final[:, None])
+        peak = np.where(levels >= 0, y.max(axis=1), -y.min(axis=1))  # max of sign(levels)·y
+        size = np.abs(levels)
+        overshoot = np.where(np.abs(peak) > size, 100 * (np.abs(peak) - size) / size, 0.0)
+        dev = np.divide(y, levels[:, None])
         dev -= 1
         outside = np.abs(dev, out=dev) >= threshold
     back = np.argmax(outside[:, ::-1], axis=1)  # samples from the end to the last one outside the band
@@ -44,15 +45,15 @@ def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold:
     settled = last + 1
     settling = np.where(settled < n, t[np.minimum(settled, n - 1)], np.inf)
     if rise:
-        sgn = np.sign(final)[:, None]
-        lo = np.argmax(sgn * (y - 0.1 * final[:, None]) >= 0, axis=1)
-        hi = np.argmax(sgn * (y - 0.9 * final[:, None]) >= 0, axis=1)
+        sgn = np.sign(levels)[:, None]
+        lo = np.argmax(sgn * (y - 0.1 * levels[:, None]) >= 0, axis=1)
+        hi = np.argmax(sgn * (y - 0.9 * levels[:, None]) >= 0, axis=1)
         rise_time = t[hi] - t[lo]
     else:
         rise_time = np.full(p, np.nan)
-    bad = ~np.isfinite(final) | (final == 0)
+    bad = ~np.isfinite(levels) | (levels == 0)
     return {"overshoot_pct": np.where(bad, np.inf, overshoot), "settling_time_s": np.where(bad, np.inf, settling),
-            "rise_time_s": np.where(bad, np.inf, rise_time), "final": final}
+            "rise_time_s": np.where(bad, np.inf, rise_time), "final": levels}
 
 
 def step_info(t: np.ndarray, y: np.ndarray, start: float, baseline: float = 0.0) -> dict[str, float]:
@@ -123,9 +124,9 @@ def step_segment(r: np.ndarray, y: np.ndarray, ts: float, src: str = "data") -> 
     """
     tol = 1e-12 * max(1.0, float(np.abs(r).max()))
     moving = np.abs(np.diff(r)) > tol
-    starts = [i + 1 for i in np.flatnonzero(moving) if i == 0 or not moving[i - 1]]
+    starts = [int(i) + 1 for i in np.flatnonzero(moving) if i == 0 or not moving[i - 1]]
     if r.size and abs(r[0]) > tol:
-        starts = [0] + starts  # a step at the first sample, from rest at zero
+        starts = [0, *starts]  # a step at the first sample, from rest at zero
     if len(starts) <= 1:
         return 0, r.size, ""
     span = float(np.ptp(y)) or 1.0

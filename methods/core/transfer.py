@@ -16,8 +16,9 @@ result is stored as polynomials in ascending powers of z⁻¹ (``b``, ``a`` with
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from scipy import signal
@@ -91,7 +92,7 @@ class DiscreteTF:
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
-    def from_z(cls, num: Any, den: Any, ts: float) -> "DiscreteTF":
+    def from_z(cls, num: Any, den: Any, ts: float) -> DiscreteTF:
         """Build from polynomials in descending powers of z (python-control's convention)."""
         num = _trim(np.asarray(num, dtype=float))
         den = _trim(np.asarray(den, dtype=float))
@@ -101,17 +102,17 @@ class DiscreteTF:
         return cls(b, den, ts)
 
     @classmethod
-    def from_control(cls, sys: Any) -> "DiscreteTF":
+    def from_control(cls, sys: Any) -> DiscreteTF:
         """Build from a discrete python-control ``TransferFunction``."""
         num, den = sys.num[0][0], sys.den[0][0]
         return cls.from_z(num, den, float(sys.dt))
 
     @classmethod
-    def gain(cls, k: float, ts: float) -> "DiscreteTF":
+    def gain(cls, k: float, ts: float) -> DiscreteTF:
         return cls(np.array([float(k)]), np.array([1.0]), ts)
 
     @classmethod
-    def delay(cls, d: int, ts: float) -> "DiscreteTF":
+    def delay(cls, d: int, ts: float) -> DiscreteTF:
         """The pure delay z⁻ᵈ."""
         b = np.zeros(d + 1)
         b[d] = 1.0
@@ -153,14 +154,14 @@ class DiscreteTF:
         return float(np.sum(self.b)) / a1 if a1 != 0 else float(np.inf)
 
     # -- algebra ----------------------------------------------------------------------------
-    def __mul__(self, other: "DiscreteTF | float") -> "DiscreteTF":
+    def __mul__(self, other: DiscreteTF | float) -> DiscreteTF:
         if isinstance(other, DiscreteTF):
             return DiscreteTF(np.convolve(self.b, other.b), np.convolve(self.a, other.a), self.ts)
         return DiscreteTF(self.b * float(other), self.a, self.ts)
 
     __rmul__ = __mul__
 
-    def one_minus(self) -> "DiscreteTF":
+    def one_minus(self) -> DiscreteTF:
         """1 − self, on the same denominator."""
         n = max(self.a.size, self.b.size)
         b = np.pad(self.a, (0, n - self.a.size)) - np.pad(self.b, (0, n - self.b.size))

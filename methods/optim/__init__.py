@@ -5,4 +5,4 @@ from methods.optim.cmaes import CMAES
 from methods.optim.least_squares import LeastSquares
 from methods.optim.pso import PSO
 
-__all__ = ["CMAES", "LeastSquares", "OptimResult", "PSO", "ProgressLog", "Solver"]
+__all__ = ["CMAES", "PSO", "LeastSquares", "OptimResult", "ProgressLog", "Solver"]

@@ -14,11 +14,12 @@ from __future__ import annotations
 import logging
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from methods.core import checks
 from methods.core.errors import ConfigError
 from methods.core.problem import Problem
 
@@ -53,7 +54,6 @@ class OptimResult:
     history: np.ndarray
     n_iter: int
     message: str = ""
-    extras: dict = field(default_factory=dict)
 
 
 class ProgressLog:
@@ -95,7 +95,7 @@ class Solver(ABC):
     uses_start = True
 
     def __init__(self, seed: int = 0):
-        self.seed = setting(seed, "seed", low=0, whole=True)
+        self.seed = checks.whole(seed, "seed", 0)
 
     def solve(self, problem: Problem, progress: Progress | None = None) -> OptimResult:
         """Solve ``problem``: the fixed parameters (lb = ub) are held, the others searched."""
@@ -125,23 +125,6 @@ class Solver(ABC):
             key = keys.get(name, "acquire.initial_params") if isinstance(keys, Mapping) else keys
             raise ConfigError(key, f"the start point lies outside the bounds: {name} = {x0[i]:g}, not within "
                                    f"[{b.lb[i]:g}, {b.ub[i]:g}] (start point {x0.tolist()})")
-
-
-def setting(value: Any, key: str, low: float | None = None, high: float | None = None, whole: bool = False,
-            open_low: bool = False) -> Any:
-    """A solver setting checked: a finite number (``whole``: an integer) within [low, high] (``open_low``:
-    above ``low``), else a ConfigError naming its key (``optimiser.<key>`` once in the pipeline)."""
-    import math
-
-    kind = "a whole number" if whole else "a number"
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or (whole and not float(value).is_integer()) \
-            or not math.isfinite(value):
-        raise ConfigError(key, f"must be {kind}, got {value!r}")
-    if low is not None and (value <= low if open_low else value < low):
-        raise ConfigError(key, f"must be {'above' if open_low else 'at least'} {low:g}, got {value!r}")
-    if high is not None and value > high:
-        raise ConfigError(key, f"must be at most {high:g}, got {value!r}")
-    return int(value) if whole else float(value)
 
 
 def _cost_at(problem: Problem, x: np.ndarray) -> float:

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from methods.core import checks
 from methods.core.errors import ConfigError
 from methods.core.problem import Problem, finite_costs
-from methods.optim.base import OptimResult, Progress, ProgressLog, Solver, setting
+from methods.optim.base import OptimResult, Progress, ProgressLog, Solver
 
 
 class CMAES(Solver):
@@ -38,11 +39,11 @@ class CMAES(Solver):
     def __init__(self, sigma0: float = 0.3, popsize: int | None = None, max_iter: int = 500,
                  tolfun: float = 1e-11, tolx: float = 1e-11, seed: int = 0):
         super().__init__(seed)
-        self.sigma0 = setting(sigma0, "sigma0", low=0, open_low=True)
-        self.popsize = None if popsize is None else setting(popsize, "popsize", low=2, whole=True)
-        self.max_iter = setting(max_iter, "max_iter", low=1, whole=True)
-        self.tolfun = setting(tolfun, "tolfun", low=0)
-        self.tolx = setting(tolx, "tolx", low=0)
+        self.sigma0 = checks.positive(sigma0, "sigma0")
+        self.popsize = checks.optional(checks.whole, popsize, "popsize", 2)
+        self.max_iter = checks.whole(max_iter, "max_iter", 1)
+        self.tolfun = checks.nonnegative(tolfun, "tolfun")
+        self.tolx = checks.nonnegative(tolx, "tolx")
 
     def _solve(self, problem: Problem, progress: Progress | None) -> OptimResult:
         import cma
@@ -64,7 +65,7 @@ class CMAES(Solver):
 
             z0 = (x0 - bounds.lb) / width
         else:
-            to_x = lambda z: np.asarray(z)  # noqa: E731
+            to_x = lambda z: np.asarray(z)
             z0 = x0
         # cma treats seed 0 as "use the clock": map every seed to a fixed positive integer.
         seed = int(np.random.SeedSequence(self.seed).generate_state(1)[0] % (2**31 - 2)) + 1

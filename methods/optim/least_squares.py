@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from methods.core import checks
 from methods.core.errors import ConfigError, DataError
 from methods.core.problem import Problem, check_excitation
-from methods.optim.base import OptimResult, Progress, Solver, setting
+from methods.optim.base import OptimResult, Progress, Solver
 
 
 class LeastSquares(Solver):
@@ -31,12 +32,13 @@ class LeastSquares(Solver):
 
     def __init__(self, rcond: float = 1e-8):
         super().__init__(0)
-        self.rcond = setting(rcond, "rcond", low=0, high=1, open_low=True)
+        self.rcond = checks.number(rcond, "rcond", 0, 1, open_low=True)
 
     def _solve(self, problem: Problem, progress: Progress | None) -> OptimResult:
         reg = problem.regression
         if reg is None:
-            raise ConfigError("optimiser", f"least_squares solves criteria linear in the parameters; {problem.method}'s "
+            raise ConfigError("optimiser", "least_squares solves criteria linear in the parameters; "
+                                           f"{problem.method}'s "
                                            "is not: use a population optimiser (optimiser=cmaes or pso)")
         phi, target, z, bounds = reg.phi, reg.target, reg.instruments, problem.bounds
         names, key = problem.names, reg.data_key

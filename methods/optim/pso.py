@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from methods.core import checks
 from methods.core.errors import ConfigError
 from methods.core.problem import Problem, finite_costs
-from methods.optim.base import OptimResult, Progress, ProgressLog, Solver, setting
+from methods.optim.base import OptimResult, Progress, ProgressLog, Solver
 
 LOG_CFG = Path(__file__).with_name("pyswarms_logging.yaml")
 
@@ -40,9 +41,9 @@ class PSO(Solver):
     def __init__(self, n_particles: int = 40, iters: int = 60, c1: float = 0.5, c2: float = 0.3, w: float = 0.9,
                  seed: int = 0):
         super().__init__(seed)
-        self.n_particles = setting(n_particles, "n_particles", low=2, whole=True)
-        self.iters = setting(iters, "iters", low=1, whole=True)
-        self.options = {"c1": setting(c1, "c1", low=0), "c2": setting(c2, "c2", low=0), "w": setting(w, "w", low=0)}
+        self.n_particles = checks.whole(n_particles, "n_particles", 2)
+        self.iters = checks.whole(iters, "iters", 1)
+        self.options = {key: checks.nonnegative(value, key) for key, value in (("c1", c1), ("c2", c2), ("w", w))}
 
     def _solve(self, problem: Problem, progress: Progress | None) -> OptimResult:
         bounds = problem.bounds

@@ -25,14 +25,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from methods.core import checks
 from methods.core.errors import ConfigError
 from methods.core.experiment import Experiment
+from methods.core.results import Prediction, TuningResult
+from methods.core.step import step_index, step_segment
+from methods.predict.common import integrates, settling_band, step_figures_of
 
 if TYPE_CHECKING:
-    from methods.base import Prediction, TuningResult
-    from methods.vtiger.method import VTiger
+    from methods.vtiger.virtual_model import StepOptions
 
-__all__ = ["PREDICTORS", "predict_loop", "choose_predictor"]
+__all__ = ["PREDICTORS", "choose_predictor", "predict_loop"]
 
 log = logging.getLogger(__name__)
 
@@ -48,22 +51,19 @@ MIN_SEGMENT = 0.25
 def choose_predictor(data: Experiment) -> str:
     """The predictor that suits ``data``'s reference: periodic, virtual (a step) or parametric."""
     from methods.predict.periodic import period_of
-    from methods.core.step import step_segment
 
     r = np.asarray(data.r, dtype=float)
     if period_of(r) is not None and data.n // period_of(r) >= 2:
         return "periodic"
     lo, hi, note = step_segment(r, data.average()[1], data.ts)
-    if not note or ("V-Tiger used the step" in note and hi - lo >= MIN_SEGMENT * data.n):
-        from methods.core.step import step_index
-
-        if step_index(r[lo:hi]) is not None:
-            return "virtual"
+    usable = not note or ("V-Tiger used the step" in note and hi - lo >= MIN_SEGMENT * data.n)
+    if usable and step_index(r[lo:hi]) is not None:
+        return "virtual"
     return "parametric"
 
 
-def predict_loop(data: Experiment, result: "TuningResult", predictor: str = "auto", seed: Any = None,
-                 theta0: np.ndarray | None = None, vt: "VTiger | None" = None) -> "Prediction | None":
+def predict_loop(data: Experiment, result: TuningResult, predictor: str = "auto", seed: Any = None,
+                 theta0: np.ndarray | None = None, step: StepOptions | None = None) -> Prediction | None:
     """The tuned loop of ``result`` predicted from ``data`` (the data the method saw).
 
     Parameters
@@ -79,8 +79,8 @@ def predict_loop(data: Experiment, result: "TuningResult", predictor: str = "aut
         The stream of the band's random draws (the pipeline's ``predict`` consumer).
     theta0 : ndarray, optional
         The controller that took closed-loop data (noise replicas pass through it).
-    vt : VTiger, optional
-        The V-Tiger options of the virtual response (a V-Tiger run's own; default options else).
+    step : StepOptions, optional
+        How the virtual response reads step data (a V-Tiger run's own options; the defaults else).
 
     Returns
     -------
@@ -88,23 +88,18 @@ def predict_loop(data: Experiment, result: "TuningResult", predictor: str = "aut
         None for ``predictor=none``; a prediction without figures whose note says why where the
         data cannot tell.
     """
-    if predictor not in PREDICTORS:
-        raise ConfigError("validate.predictor", f"unknown predictor {predictor!r}; choose one of {', '.join(PREDICTORS)}")
+    checks.choice(predictor, "validate.predictor", PREDICTORS)
     if predictor == "none":
         return None
     kind = choose_predictor(data) if predictor == "auto" else predictor
-    from methods.base import Prediction
-
     try:
-        pred = _run(kind, data, result, seed, theta0, vt)
+        pred = _run(kind, data, result, seed, theta0, step)
         why = "" if pred is not None else "the data cannot tell (too short, or no excitation)"
     except Exception as err:  # noqa: BLE001 - a prediction is an extra; say why it is missing
         pred, why = None, str(err)
     if pred is None:
         log.warning("no %s prediction from the data: %s", kind, why)
         return Prediction(figures={}, notes=(f"no {kind} prediction of the tuned loop from the data: {why}",))
-    from methods.predict.common import integrates
-
     pred = _judged(pred, data.ts, integrates(result.controller.tf(result.controller_theta)))
     notes = list(pred.notes)
     if kind in ("spectral", "parametric") and predictor == "auto":
@@ -129,7 +124,7 @@ def settled(y: np.ndarray, integrating: bool, share: float = 0.05, tol: float = 
     return bool(np.max(np.abs(tail - final)) <= tol * abs(final))
 
 
-def _judged(pred: "Prediction", ts: float, integrating: bool) -> "Prediction":
+def _judged(pred: Prediction, ts: float, integrating: bool) -> Prediction:
     """Stability from the margins where the predictor cannot say (a loop with a negative margin
     is unstable), and step figures the horizon cannot tell marked unknown: a response that has not
     settled by the end of what the data covers has no settling time and no final value."""
@@ -153,8 +148,6 @@ def _judged(pred: "Prediction", ts: float, integrating: bool) -> "Prediction":
     if integrating and pred.step_y is not None and stable is not False:
         # integral action: the loop follows the step exactly, so its figures are read about 1, not
         # about the response's last value (a slow creep would otherwise look settled)
-        from methods.predict.common import step_figures_of
-
         exact = step_figures_of(np.arange(pred.step_y.size) * ts, pred.step_y, None, 1.0, final=1.0)
         for k in ("overshoot_pct", "settling_time_s", "rise_time_s"):
             if k in figures and k in exact:
@@ -167,10 +160,8 @@ def _judged(pred: "Prediction", ts: float, integrating: bool) -> "Prediction":
                 bands.pop(k, None)
     if "settling_time_s" in bands and "overshoot_pct" in bands and pred.step_y is not None:
         # the response's level is known to ± the overshoot's band: that moves the 2 % band's last exit
-        from methods.predict.periodic import _settling_band
-
         level = (bands["overshoot_pct"][1] - bands["overshoot_pct"][0]) / 200
-        bands["settling_time_s"] = _settling_band(np.arange(pred.step_y.size) * ts, pred.step_y, level,
+        bands["settling_time_s"] = settling_band(np.arange(pred.step_y.size) * ts, pred.step_y, level,
                                                   bands["settling_time_s"], 1.0 if integrating else None)
     horizon = (pred.step_y.size if pred.step_y is not None else 0) * ts
     if stable is not False and horizon and ("settling_time_s" not in figures or not settled(pred.step_y, integrating)):
@@ -190,13 +181,14 @@ def _judged(pred: "Prediction", ts: float, integrating: bool) -> "Prediction":
     return replace(pred, figures=figures, bands=bands, unknown=tuple(unknown), notes=tuple(notes), stable=stable)
 
 
-def _run(kind: str, data: Experiment, result: "TuningResult", seed: Any, theta0: np.ndarray | None,
-         vt: "VTiger | None") -> "Prediction | None":
+def _run(kind: str, data: Experiment, result: TuningResult, seed: Any, theta0: np.ndarray | None,
+         step: StepOptions | None) -> Prediction | None:
+    """One predictor (each imported when a run uses it)."""
     if kind == "virtual":
         from methods.predict.virtual import virtual_prediction
-        from methods.vtiger.method import VTiger
+        from methods.vtiger.virtual_model import StepOptions
 
-        return virtual_prediction(vt or VTiger(), data, result, seed, theta0)
+        return virtual_prediction(step or StepOptions(), data, result, seed, theta0)
     if kind == "periodic":
         from methods.predict.periodic import period_of, periodic_prediction
 
@@ -217,13 +209,13 @@ def _run(kind: str, data: Experiment, result: "TuningResult", seed: Any, theta0:
 _COMPARED = {"overshoot_pct": (3.0, "points"), "phase_margin_deg": (5.0, "deg"), "gain_margin_db": (1.0, "dB")}
 
 
-def _disagreement(data: Experiment, result: "TuningResult", seed: Any, theta0: np.ndarray | None, pred: "Prediction",
+def _disagreement(data: Experiment, result: TuningResult, seed: Any, theta0: np.ndarray | None, pred: Prediction,
                  kind: str) -> str:
     """Where the other arbitrary-data predictor disagrees with ``pred`` by more than the tolerances."""
     other = "spectral" if kind == "parametric" else "parametric"
     try:
         alt = _run(other, data, result, seed, theta0, None)
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001 - a cross-check that fails says so below, it never fails the prediction
         alt = None
     if alt is None:
         return f"the {other} predictor gave nothing to compare with"

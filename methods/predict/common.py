@@ -3,7 +3,7 @@ response, margins that the data cannot tell reported as unknown, and bands from 
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -159,3 +159,14 @@ def model_figures(g: DiscreteTF, k: DiscreteTF, n: int) -> tuple[dict[str, float
 def widened(bands: Mapping[str, tuple[float, float]], spread: Mapping[str, float]) -> dict[str, tuple[float, float]]:
     """Bands grown by a systematic uncertainty on either side (e.g. the interpolation's)."""
     return {k: (a - spread.get(k, 0.0), b + spread.get(k, 0.0)) for k, (a, b) in bands.items()}
+
+
+def settling_band(t: np.ndarray, y: np.ndarray, level: float, band: tuple[float, float],
+                   final: float | None = None) -> tuple[float, float]:
+    """A settling band grown to the settling times at 2 % ∓ ``level`` (a level known to ± it)."""
+    lo, hi = band
+    for threshold in (max(0.02 - level, 0.002), 0.02 + level):
+        ts = float(step_figures(t, y[None, :], threshold=threshold, rise=False, final=final)["settling_time_s"][0])
+        if np.isfinite(ts):
+            lo, hi = min(lo, ts), max(hi, ts)
+    return lo, hi

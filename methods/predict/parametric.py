@@ -18,18 +18,16 @@ The model serves only to check a tuned controller; the tuning methods stay model
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy import optimize, signal
 
 from methods.core.errors import DataError
 from methods.core.experiment import Experiment
+from methods.core.results import Prediction, TuningResult
 from methods.core.transfer import DiscreteTF
 from methods.predict.common import bands_from, model_figures
-
-if TYPE_CHECKING:
-    from methods.base import Prediction, TuningResult
 
 #: Model orders tried, and the share of the record held out to choose among them.
 ORDERS = (1, 2, 3, 4)
@@ -183,10 +181,8 @@ def excited_band(u: np.ndarray, ts: float, level: float = 1e-3) -> float:
     return float(2 * np.pi * f[ok[-1]]) if ok.size else 0.0
 
 
-def parametric_prediction(data: Experiment, result: "TuningResult", seed: Any = None) -> "Prediction":
+def parametric_prediction(data: Experiment, result: TuningResult, seed: Any = None) -> Prediction:
     """The tuned loop on the OE model of the plant fitted to ``data`` (see the module doc)."""
-    from methods.base import Prediction
-
     u, y = data.average()
     model = fit_oe(u, y, data.ts, data.meta.get("source", "data"))
     if not model.fit_pct >= MIN_FIT:

@@ -12,17 +12,24 @@ G = y₀/u₀ at the excited harmonics that the noise leaves accurate (``MAX_REL
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from methods.core.experiment import Experiment
-from methods.predict.common import bands_from, integrates, low_frequency_sign, margins_of, step_figures_of, widen, widened
+from methods.core.results import Prediction, TuningResult
+from methods.predict.common import (
+    bands_from,
+    integrates,
+    low_frequency_sign,
+    margins_of,
+    settling_band,
+    step_figures_of,
+    widen,
+    widened,
+)
 from methods.predict.virtual import SAMPLES, noise_level
-
-if TYPE_CHECKING:
-    from methods.base import Prediction, TuningResult
-
+from methods.vtiger.virtual_loop import controller_response
 
 #: A harmonic whose estimate of G is less accurate than this (relative) counts as unknown.
 MAX_RELATIVE_ERROR = 0.1
@@ -51,11 +58,9 @@ def period_of(r: np.ndarray, minimum: int = 8) -> int | None:
     return None
 
 
-def periodic_prediction(data: Experiment, result: "TuningResult", period: int, seed: Any = None,
-                        theta0: np.ndarray | None = None) -> "Prediction":
+def periodic_prediction(data: Experiment, result: TuningResult, period: int, seed: Any = None,
+                        theta0: np.ndarray | None = None) -> Prediction:
     """The periodic virtual response of ``result``'s controller (see the module doc)."""
-    from methods.base import Prediction
-
     u, y = data.average()
     count = data.n // period
     use = list(range(1, count)) if count > 1 else [0]  # (the first period starts from rest)
@@ -107,7 +112,7 @@ def periodic_prediction(data: Experiment, result: "TuningResult", period: int, s
     bands = widened(bands, spread)
     if "settling_time_s" in bands and drift + tail > 0:
         # a level known to ± (drift + tail) moves the 2 % band's last exit: settle at 2 % ∓ it
-        bands["settling_time_s"] = _settling_band(t[:step_y.size], step_y, drift + tail, bands["settling_time_s"])
+        bands["settling_time_s"] = settling_band(t[:step_y.size], step_y, drift + tail, bands["settling_time_s"])
     k_edge = _edge(data.r[:period])
     start = use[0] * period + k_edge
     y_out = np.roll(yv, -k_edge)
@@ -119,19 +124,6 @@ def periodic_prediction(data: Experiment, result: "TuningResult", period: int, s
                              "band: widened by the interpolation between harmonics, the data's remaining transient "
                              f"({100 * drift:.2g} % of the step) and the sampling",
                              f"periods: {len(per)} of {period * data.ts:g} s used"))
-
-
-def _settling_band(t: np.ndarray, y: np.ndarray, level: float, band: tuple[float, float],
-                   final: float | None = None) -> tuple[float, float]:
-    """A settling band grown to the settling times at 2 % ∓ ``level`` (a level known to ± it)."""
-    from methods.core.step import step_figures
-
-    lo, hi = band
-    for threshold in (max(0.02 - level, 0.002), 0.02 + level):
-        ts = float(step_figures(t, y[None, :], threshold=threshold, rise=False, final=final)["settling_time_s"][0])
-        if np.isfinite(ts):
-            lo, hi = min(lo, ts), max(hi, ts)
-    return lo, hi
 
 
 def _transient(y: np.ndarray, period: int, sigma: float) -> float:
@@ -146,10 +138,8 @@ def _transient(y: np.ndarray, period: int, sigma: float) -> float:
     return max(0.0, d - 4 * np.sqrt(2) * sigma)
 
 
-def _controller(result: "TuningResult", n: int) -> tuple[np.ndarray, np.ndarray]:
+def _controller(result: TuningResult, n: int) -> tuple[np.ndarray, np.ndarray]:
     """K = B/A of the tuned controller at the rfft bins of a length-n DFT."""
-    from methods.vtiger.virtual_loop import controller_response
-
     num, den = controller_response(result.controller, result.controller_theta[None, :], n)
     return num[0], den
 

@@ -12,17 +12,15 @@ The band samples G within its confidence region.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy import signal
 
 from methods.core.errors import DataError
 from methods.core.experiment import Experiment
+from methods.core.results import Prediction, TuningResult
 from methods.predict.common import bands_from, low_frequency_sign, margins_of, step_figures_of
-
-if TYPE_CHECKING:
-    from methods.base import Prediction, TuningResult
 
 #: Coherence below which a bin is counted as unknown.
 MIN_COHERENCE = 0.5
@@ -30,11 +28,9 @@ MIN_COHERENCE = 0.5
 DRAWS = 12
 
 
-def spectral_prediction(data: Experiment, result: "TuningResult", seed: Any = None,
-                        segment: int | None = None) -> "Prediction":
+def spectral_prediction(data: Experiment, result: TuningResult, seed: Any = None,
+                        segment: int | None = None) -> Prediction:
     """The tuned loop from the joint input-output frequency response estimate (see the module doc)."""
-    from methods.base import Prediction
-
     u, y = data.average()
     r = np.asarray(data.r, dtype=float)
     n = data.n

@@ -9,16 +9,17 @@ data's by √2.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Mapping
+import logging
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
 from methods.core.experiment import Experiment
+from methods.core.results import Prediction, TuningResult
 from methods.predict.common import bands_from, low_frequency_sign, margins_of, widen, widened
-
-if TYPE_CHECKING:
-    from methods.base import Prediction, TuningResult
-    from methods.vtiger.method import VirtualModel, VTiger
+from methods.vtiger.virtual_model import StepOptions, VirtualModel
 
 #: Runs (or noise replicas) a band is estimated from.
 SAMPLES = 8
@@ -26,21 +27,19 @@ SAMPLES = 8
 MAX_RELATIVE_ERROR = 0.1
 
 
-def virtual_prediction(vt: "VTiger", data: Experiment, result: "TuningResult", seed: Any = None,
-                       theta0: np.ndarray | None = None) -> "Prediction | None":
-    """The virtual response of ``result``'s controller from step data, with ``vt``'s data options
+def virtual_prediction(step: StepOptions, data: Experiment, result: TuningResult, seed: Any = None,
+                       theta0: np.ndarray | None = None) -> Prediction | None:
+    """The virtual response of ``result``'s controller from step data, read with ``step``'s options
     (``steady_window_s``, ``max_frf_error``, ``hold``); raises where the data is no step data."""
-    from dataclasses import replace
-
     averaged = data.with_(u=data.average()[0], y=data.average()[1], u_runs=None, y_runs=None)
     sigma = noise_level(averaged.y)
-    point = _predict(vt, averaged, result, sigma)
+    point = _predict(step, averaged, result, sigma)
     samples, factor, how = [], 1.0, ""
     if data.u_runs is not None and data.y_runs is not None and data.u_runs.shape[0] > 1:
         runs = data.u_runs.shape[0]
         for i in np.linspace(0, runs - 1, min(SAMPLES, runs)).astype(int):
             one = data.with_(u=data.u_runs[i], y=data.y_runs[i], u_runs=None, y_runs=None)
-            samples.append(_figures(vt, one, result, sigma * np.sqrt(runs)))
+            samples.append(_figures(step, one, result, sigma * np.sqrt(runs)))
         factor, how = 1 / np.sqrt(runs), f"the spread of the predictions from {len(samples)} single runs over √{runs}"
     elif sigma > 0:
         rng = np.random.default_rng(seed)
@@ -48,7 +47,7 @@ def virtual_prediction(vt: "VTiger", data: Experiment, result: "TuningResult", s
         for _ in range(SAMPLES):
             n = sigma * rng.standard_normal(data.n)
             u = averaged.u - (c0.filter(n) if c0 is not None else 0.0)
-            samples.append(_figures(vt, averaged.with_(y=averaged.y + n, u=u), result, sigma * np.sqrt(2)))
+            samples.append(_figures(step, averaged.with_(y=averaged.y + n, u=u), result, sigma * np.sqrt(2)))
         factor, how = 1 / np.sqrt(2), f"{SAMPLES} replicas of the data with its noise ({sigma:.3g}) again, over √2"
     bands = widen(bands_from(samples, point.figures), point.figures, factor) if samples else \
         {k: (v, v) for k, v in point.figures.items()}
@@ -57,12 +56,10 @@ def virtual_prediction(vt: "VTiger", data: Experiment, result: "TuningResult", s
     return replace(point, bands=bands, notes=point.notes + notes)
 
 
-def _predict(vt: "VTiger", data: Experiment, result: "TuningResult", sigma: float = 0.0) -> "Prediction":
+def _predict(step: StepOptions, data: Experiment, result: TuningResult, sigma: float = 0.0) -> Prediction:
     """The virtual response; its margins read where the data knows G (as the periodic predictor does)."""
-    from dataclasses import replace
-
-    model = vt.prepare(data, result.controller)
-    ev = vt.evaluate(model, result.controller_theta, want_u=True, precise=True)
+    model = step.prepare(data, result.controller)
+    ev = model.evaluate(result.controller_theta, want_u=True, precise=True)
     pred = response_prediction(model, ev)
     vl = model.precise
     w = 2 * np.pi * vl.sel / (vl.n * data.ts)
@@ -78,24 +75,20 @@ def _predict(vt: "VTiger", data: Experiment, result: "TuningResult", sigma: floa
     return replace(pred, figures=figures, unknown=tuple(unknown), bands=spread)
 
 
-def _figures(vt: "VTiger", data: Experiment, result: "TuningResult", sigma: float) -> dict[str, float]:
-    import logging
-
-    quiet = logging.getLogger("methods.vtiger.method")
+def _figures(step: StepOptions, data: Experiment, result: TuningResult, sigma: float) -> dict[str, float]:
+    quiet = logging.getLogger("methods.vtiger.virtual_model")
     level = quiet.level
     quiet.setLevel(logging.ERROR)  # (the data's warnings were said once, for the point itself)
     try:
-        return dict(_predict(vt, data, result, sigma).figures)
+        return dict(_predict(step, data, result, sigma).figures)
     except Exception:  # noqa: BLE001 - a replica that fails counts as none
         return {}
     finally:
         quiet.setLevel(level)
 
 
-def response_prediction(model: "VirtualModel", ev: Mapping[str, np.ndarray]) -> "Prediction":
-    """The virtual response of a precise V-Tiger evaluation (``VTiger.evaluate``) as a Prediction."""
-    from methods.base import Prediction
-
+def response_prediction(model: VirtualModel, ev: Mapping[str, np.ndarray]) -> Prediction:
+    """The virtual response of a precise evaluation (:meth:`VirtualModel.evaluate`) as a Prediction."""
     step = model.step
     size = float(step.r00[-1]) or 1.0
     figures = {k: float(ev[k][0]) for k in ("overshoot_pct", "settling_time_s", "rise_time_s", "gain_margin_db",

@@ -16,8 +16,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["periodic_extension", "steady_levels", "tail_continuation", "extend", "window_drift",
-           "frf_relative_error", "rfft", "irfft"]
+__all__ = [
+    "extend",
+    "frf_relative_error",
+    "irfft",
+    "periodic_extension",
+    "rfft",
+    "steady_levels",
+    "tail_continuation",
+    "window_drift",
+]
 
 
 def rfft(x, axis=-1):

@@ -16,8 +16,8 @@ population optimiser and evaluates them block by block.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 
@@ -85,7 +85,7 @@ def virtual_response(u00: np.ndarray, y00: np.ndarray, r00: np.ndarray, controll
     """
     n_seg = u00.size
     levels = levels or {}
-    ext = lambda x, key=None: extend(x, hold, levels.get(key))  # noqa: E731
+    ext = lambda x, key=None: extend(x, hold, levels.get(key))
     u0, y0, r = ext(u00, "u"), ext(y00, "y"), ext(r00)
     n = u0.size
     U0, Y0, R = rfft(u0), rfft(y0), rfft(r)
@@ -167,7 +167,7 @@ class VirtualLoop:
         # The candidate-independent factors of eqs (7)–(9), as separate real and imaginary planes:
         # the per-candidate arithmetic is done on real arrays, which numpy vectorises far better
         # than complex ones (complex division in particular).
-        planes = lambda z: (np.ascontiguousarray(z.real, dtype=self.rdtype),  # noqa: E731
+        planes = lambda z: (np.ascontiguousarray(z.real, dtype=self.rdtype),
                             np.ascontiguousarray(z.imag, dtype=self.rdtype))
         self.zr, self.zi = planes(zp)
         self.y0_ri = planes(self.Y0s)

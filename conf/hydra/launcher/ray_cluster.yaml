@@ -1,6 +1,6 @@
 # Join a running Ray cluster: `hydra/launcher=ray_cluster` with RAY_ADDRESS exported (for example
 # 127.0.0.1:6379 or head-node:6379). The jobs log to the tracking server in MLFLOW_TRACKING_URI
-# (start one with `python -m pipeline.server`); the launching process forwards the tracking URI, the
+# (start one with `ddtune-server`); the launching process forwards the tracking URI, the
 # sweep's parent run and MLflow's retry settings to every worker (runtime_env.env_vars).
 _target_: hydra_plugins.ddtune_launcher.ray_launcher.RayLauncher   # the plugin's, awaiting every job (a lost worker fails its job alone)
 ray:

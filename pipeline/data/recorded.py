@@ -1,0 +1,155 @@
+"""Recorded data from a real machine as a first-class input (``plant=recorded``), and its CSV form.
+
+The file is a CSV with a header and columns ``t, r, u, y`` (seconds, reference, plant input,
+measured output), one row per sample at a constant sampling time, and optionally ``y_iv``: the
+output of a second experiment with the same input and independent noise, used as instrument.
+A repeated experiment (the V-Tiger paper's DC motor: 50 runs for time-synchronous averaging) has
+a ``run`` column: the runs one after another, each with the same time column and reference. The
+pipeline writes its own repeated experiments in this form (``experiment.csv``, :func:`to_frame`), so a
+simulated data set can be tuned again as recorded data. The file is read by
+:func:`pipeline.data.files.read_columns`. There is no simulator behind it, so the validate stage
+reports only what the data can predict.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from methods.core import checks
+from methods.core.errors import ConfigError, DataError
+from methods.core.experiment import Experiment
+from pipeline.data.files import read_columns, sample_time
+
+REQUIRED = ("t", "r", "u", "y")
+#: Columns a recorded file may have besides: the instrument experiment's output, the run number.
+OPTIONAL = ("y_iv", "run")
+
+
+class RecordedData:
+    """A recorded experiment read from ``path`` (the ``plant=recorded`` config; not a simulator).
+
+    Parameters
+    ----------
+    path : str
+        CSV file (columns t, r, u, y and optionally y_iv). Relative paths are taken from the
+        folder the pipeline was launched in.
+    name : str
+        Name used in summaries (default: the file's stem).
+    loop : str
+        How the data was taken: ``closed`` (with the initial controller) or ``open``.
+    initial_params : mapping, optional
+        The gains of the controller that took the data (FRIT and the predictions use it). None: the
+        sidecar's (:func:`sidecar_path`), else unknown.
+    """
+
+    def __init__(self, path: str | None = None, name: str | None = None, loop: str = "closed",
+                 initial_params: Mapping[str, float] | None = None):
+        if not path:
+            raise ConfigError("path", "no data file given (set plant.path=<file.csv>)")
+        self.path = Path(path)
+        self.name = name or self.path.stem
+        self.loop = checks.choice(loop, "loop", ("closed", "open"))
+        gains = checks.optional(checks.mapping, initial_params, "initial_params", "named gains {KP: .., KI: ..}")
+        self.initial_params = None if gains is None else dict(gains)
+
+    def resolved(self, base_dir: Path | None) -> Path:
+        return self.path if self.path.is_absolute() or base_dir is None else base_dir / self.path
+
+    def initial_gains(self, base_dir: Path | None = None) -> tuple[dict[str, float] | None, str]:
+        """The gains of the controller that took the data and where they come from (``plant.initial_params``,
+        the sidecar file, or None: unknown)."""
+        if self.initial_params is not None:
+            return self.initial_params, "plant.initial_params"
+        side = sidecar_path(self.resolved(base_dir))
+        if side.is_file():
+            try:
+                doc = json.loads(side.read_text())
+            except ValueError as err:
+                raise DataError(str(side), f"not a JSON document: {err}") from None
+            gains = doc.get("initial_params") if isinstance(doc, dict) else None
+            if gains is not None and not isinstance(gains, dict):
+                raise DataError(str(side), f"initial_params must be a name -> value map, got {gains!r}")
+            if gains:
+                return gains, str(side)
+        return None, ""
+
+    def load(self, base_dir: Path | None = None) -> Experiment:
+        """Read and check the file; return it as an :class:`Experiment`.
+
+        Raises
+        ------
+        DataError
+            Naming the file for a missing, empty or malformed file, a missing column, NaN or inf,
+            mismatched column lengths, or a non-uniform or non-increasing time column.
+        """
+        path = self.resolved(base_dir)
+        key = str(path)
+        arrays = read_columns(path, REQUIRED, OPTIONAL)
+        meta = {"plant": self.name, "loop": self.loop, "source": key, "recorded": True}
+        if "run" in arrays:
+            return self._repeated(arrays, key, meta)
+        t = arrays["t"]
+        ts = sample_time(t, key)
+        return Experiment(ts=ts, t=t - t[0], r=arrays["r"], u=arrays["u"], y=arrays["y"], y_iv=arrays.get("y_iv"),
+                          meta=meta)
+
+    @staticmethod
+    def _repeated(arrays: dict[str, np.ndarray], key: str, meta: dict) -> Experiment:
+        """The runs of a repeated experiment (rows grouped by ``run``, in file order)."""
+        run = arrays["run"]
+        ids, first = np.unique(run, return_index=True)
+        ids = ids[np.argsort(first)]
+        rows = [np.flatnonzero(run == i) for i in ids]
+        if any(np.any(np.diff(r) != 1) for r in rows):
+            raise DataError(key, "the rows of each run must be consecutive (column run)")
+        sizes = {len(r) for r in rows}
+        if len(sizes) > 1:
+            raise DataError(key, f"runs of different lengths ({min(sizes)} to {max(sizes)} samples): "
+                                 "time-synchronous runs need the same number of samples")
+        if min(sizes) < 2:
+            raise DataError(key, f"each run holds {min(sizes)} sample(s) (column run numbers {len(rows)} runs): a run "
+                                 "needs at least 2 samples; is the file one row per run instead of one row per sample?")
+        t0, r0 = arrays["t"][rows[0]], arrays["r"][rows[0]]
+        for i, idx in zip(ids[1:], rows[1:], strict=True):
+            tolerance = 1e-9 + 1e-6 * abs(t0[-1])
+            if not np.allclose(arrays["t"][idx] - arrays["t"][idx[0]], t0 - t0[0], rtol=0, atol=tolerance):
+                raise DataError(key, f"run {i:g} has a different time column from run {ids[0]:g}")
+            if not np.allclose(arrays["r"][idx], r0, rtol=1e-9, atol=1e-12):
+                raise DataError(key, f"run {i:g} has a different reference from run {ids[0]:g}")
+        ts = sample_time(t0, key)
+        u_runs = np.array([arrays["u"][idx] for idx in rows])
+        y_runs = np.array([arrays["y"][idx] for idx in rows])
+        meta = dict(meta, repeats=len(rows))
+        return Experiment(ts=ts, t=t0 - t0[0], r=r0, u=u_runs[0], y=y_runs[0], meta=meta, u_runs=u_runs,
+                          y_runs=y_runs)
+
+
+def sidecar_path(csv: Path) -> Path:
+    """The file beside a recorded CSV that states how the data was taken (``run1.csv`` → ``run1.json``)."""
+    return Path(csv).with_suffix(".json")
+
+
+def sidecar(exp: Experiment, initial_params: Mapping[str, float] | None, controller: str | None) -> dict[str, Any]:
+    """The sidecar document of an experiment the pipeline writes: the controller that took it."""
+    return {"plant": exp.meta.get("plant"), "loop": exp.meta.get("loop"), "ts": float(exp.ts),
+            "controller": controller, "initial_params": dict(initial_params) if initial_params else None}
+
+
+def to_frame(exp: Experiment):
+    """The data as a pandas DataFrame with columns t, r, u, y (and y_iv); a repeated experiment as its
+    runs one after another with a ``run`` column (the form :class:`RecordedData` reads)."""
+    import pandas as pd
+
+    if exp.u_runs is not None and exp.y_runs is not None:
+        runs = exp.u_runs.shape[0]
+        return pd.DataFrame({"t": np.tile(exp.t, runs), "r": np.tile(exp.r, runs), "u": exp.u_runs.ravel(),
+                             "y": exp.y_runs.ravel(), "run": np.repeat(np.arange(runs), exp.n)})
+    cols = {"t": exp.t, "r": exp.r, "u": exp.u, "y": exp.y}
+    if exp.y_iv is not None:
+        cols["y_iv"] = exp.y_iv
+    return pd.DataFrame(cols)

@@ -1,0 +1,162 @@
+"""The orchestrator: one job end to end, the body of the Hydra task function.
+
+Hydra's config is read once (:mod:`pipeline.config`): the job's context, its typed settings and
+components; the stages run on those (:mod:`pipeline.stages`), the results are written
+(:mod:`pipeline.record`) and tracked (:mod:`pipeline.tracking`). Nothing below this module sees a
+``DictConfig``.
+
+Whatever happens the job ends with its ``summary.json`` (status ok, failed or killed) and, when it
+is tracked, an MLflow run in the same state: bad input is one ``error:`` line naming the key or
+file at fault and exit 1; SIGINT/SIGTERM mark the run KILLED and stop (exit 130); a tracking store
+or server that cannot be used leaves the job untracked with one warning line
+(``tracking.required=true``: exit 1).
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+import threading
+import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from omegaconf import DictConfig
+
+from methods.core.errors import one_line
+from pipeline import config
+from pipeline.config.context import JobContext, config_values, default_values, job_context
+from pipeline.config.environment import sweep_size
+from pipeline.config.schema import Settings
+from pipeline.record import artifacts, names
+from pipeline.record.console import job_line, run_summary
+from pipeline.record.links import ui_link
+from pipeline.stages.execute import execute
+from pipeline.stages.state import JobState
+from pipeline.stages.verdict import Verdict, judge
+from pipeline.tracking.job import log_job, open_tracker
+from pipeline.tracking.tracker import Tracker
+
+__all__ = ["run_job"]
+
+log = logging.getLogger("pipeline")
+
+
+def run_job(cfg: DictConfig) -> dict[str, Any]:
+    """The Hydra task: read the config, run the stages, record ``summary.json``, log to MLflow;
+    fail loudly on bad input (see the module doc)."""
+    ctx = job_context()
+    first = config.early(cfg)
+    tracker, untracked = open_tracker(ctx, first.tracking, first.seed, lambda: names.short_params(
+        ctx.choices, config_values(cfg), default_values(ctx.choices), ctx.typed_keys))
+
+    def progress(step: int, best: float) -> None:
+        if tracker is not None:
+            tracker.step_metric("best_cost", best, step)
+
+    job = JobState()
+    settings: Settings | None = None
+    status, error = "ok", None
+    try:
+        with terminate_as_interrupt():
+            run = config.read(cfg, ctx.launch_dir)
+            settings = run.settings
+            log.info("composed: %s", ", ".join(f"{k}={v}" for k, v in ctx.choices.items() if v is not None))
+            execute(run, ctx.launch_dir, job, progress=progress)
+    except KeyboardInterrupt:
+        status, error = "killed", "interrupted (SIGINT or SIGTERM) before the run finished"
+        log.error("run %s", error)
+    except Exception as err:  # noqa: BLE001 - every failure is recorded, then reported
+        status, error = "failed", one_line(err)
+        log.error("run failed: %s", error)
+        log.debug("%s", traceback.format_exc())
+
+    doc, verdict = _summary(ctx, job, status, error, first, untracked, tracker)
+    try:
+        files = artifacts.write_outputs(ctx.out_dir, job, doc, error, figures=settings.figures if settings else True,
+                                        minimal=settings is not None and settings.artifacts == "minimal")
+    except OSError as err:  # a full or read-only disk: the run fails, in one line, and MLflow says so
+        status, error = "failed", f"could not write the results to {ctx.out_dir}: {err.strerror or err}"
+        doc = {**doc, "status": status, "error": error}
+        files = []
+        log.error("run failed: %s", error)
+    if tracker is not None:
+        try:
+            log_job(tracker, doc, job, [*files, ctx.out_dir / ".hydra", ctx.out_dir / f"{ctx.job_name}.log"],
+                    ctx.out_dir, error)
+        except Exception as err:  # noqa: BLE001 - the results are safe in the run folder
+            untracked = one_line(err)
+            log.warning("MLflow logging failed (%s); the results are in %s", untracked, ctx.out_dir)
+    return _report(ctx, doc, verdict, status, error, untracked, tracker, first.tracking.required,
+                   settings.failing if settings is not None and not error else frozenset())
+
+
+def _summary(ctx: JobContext, job: JobState, status: str, error: str | None, first: config.Early,
+             untracked: str | None, tracker: Tracker | None) -> tuple[dict[str, Any], Verdict | None]:
+    """The ``summary.json`` document and the verdict (None for a run that did not complete)."""
+    result, val = job.result, job.validation
+    if job.controller is not None and job.theta0 is not None:
+        initial = job.controller.named(job.theta0)
+    elif job.raw is not None and job.raw.meta.get("recorded"):
+        initial = None  # the controller that took the data is unknown
+    else:
+        initial = first.initial_params
+    verdict = None
+    if not error:
+        verdict = judge(val.metrics, result, val.loop, job.raw, job.input_range, job.theta0, job.method_name)
+        if verdict.bad:
+            log.warning("verdict %s: %s", verdict.verdict, "; ".join(verdict.reasons))
+    notes = job.notes + (val.notes if val is not None else []) + ([f"not tracked: {untracked}"] if untracked else [])
+    doc = artifacts.summary(status, error, ctx.choices, first.seed if first.seed is not None else 0,
+                            params=result.params if result is not None and not error else None,
+                            initial_params=initial, metrics=val.metrics if val is not None and not error else None,
+                            mlflow_run_id=tracker.run_id if tracker else None, notes=notes,
+                            verdict=None if verdict is None else verdict.verdict,
+                            reasons=[] if verdict is None else list(verdict.reasons))
+    return doc, verdict
+
+
+def _report(ctx: JobContext, doc: dict[str, Any], verdict: Verdict | None, status: str, error: str | None,
+            untracked: str | None, tracker: Tracker | None, required: bool, failing: frozenset[str]) -> dict[str, Any]:
+    """The job's last lines and its exit: a sweep's job prints one line and returns; a single run
+    prints its summary, or its error and exits 1 (also for a verdict in ``fail_on``)."""
+    if untracked:
+        print(f"{'error' if required else 'warning'}: not tracked: {untracked} (the results are in {ctx.out_dir})",
+              file=sys.stderr, flush=True)
+    if status == "killed":
+        print(f"error: {error}", file=sys.stderr)
+        raise KeyboardInterrupt
+    if ctx.multirun:
+        print(job_line(doc, ctx.label(), ctx.job_num, sweep_size()), flush=True)
+        return doc
+    if error:
+        print(f"error: {error}", file=sys.stderr)
+        raise SystemExit(1)
+    link = ui_link(tracker.uri, tracker.experiment_id, tracker.run_id) if tracker else ""
+    print(run_summary(doc, ctx.out_dir, link), flush=True)
+    if verdict is not None and verdict.verdict in failing:
+        print(f"error: verdict {verdict.verdict} is in fail_on: {'; '.join(verdict.reasons)}", file=sys.stderr)
+        raise SystemExit(1)
+    if untracked and required:
+        raise SystemExit(1)
+    return doc
+
+
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt (as SIGINT does) while the stages run, so that a killed job
+    records itself as killed; the previous handler comes back afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -1,0 +1,148 @@
+"""What the MLflow UI shows of a run, so that runs compare without set-up: names from the choices,
+short params for the choices, metrics that mean the same for every method, one-line descriptions
+and provenance tags (the URLs of the UI: :mod:`pipeline.record.links`)."""
+
+from __future__ import annotations
+
+import getpass
+import math
+import os
+import subprocess
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from pipeline.record.console import headline
+
+#: The choices logged as short params (the compare page's plots and the group-by menu use them).
+CHOICE_PARAMS = ("method", "plant", "data", "controller", "optimiser", "case", "experiment")
+#: Significant digits of logged metrics: enough for every figure the papers print, short in a table.
+DIGITS = 6
+SEP = " · "
+
+
+def rounded(value: float, digits: int = DIGITS) -> float:
+    """``value`` to ``digits`` significant digits (non-finite values unchanged)."""
+    if value == 0 or not math.isfinite(value):
+        return value
+    return round(value, digits - 1 - int(math.floor(math.log10(abs(value)))))
+
+
+def _short_key(key: str) -> str:
+    return key.rsplit(".", 1)[-1].lstrip("+~")
+
+
+def swept_part(key: str, value: str) -> str:
+    """One swept choice in a run name: a group's option as it is (``case3``), a value with its key
+    (``seed 0``, ``noise_std 0.01``)."""
+    if "." not in key and not value.replace(".", "").replace("-", "").isdigit() and key != "seed":
+        return value
+    return f"{_short_key(key)} {value}"
+
+
+def run_name(choices: Mapping[str, Any], swept: Mapping[str, str] | None = None, seed: Any = None) -> str:
+    """``mvrft_d · usm_load · case3 · seed 0``: method, plant, then the sweep's own axes (a single
+    run: its data source), short and unique within a sweep."""
+    parts = [str(choices.get("method")), str(choices.get("plant"))]
+    if swept:
+        parts += [swept_part(k, v) for k, v in swept.items() if k not in ("method", "plant")]
+        if "seed" not in swept and seed not in (None, 0):
+            parts.append(f"seed {seed}")
+    else:
+        parts.append(str(choices.get("data")))
+        if choices.get("case"):
+            parts.append(str(choices["case"]))
+        if seed not in (None, 0):
+            parts.append(f"seed {seed}")
+    return SEP.join(p for p in parts if p and p != "None")[:250]
+
+
+def sweep_name(axes: Mapping[str, list[str]], size: int, preset: str | None = None) -> str:
+    """``table1: case × method, 21 jobs``."""
+    head = preset or "sweep"
+    keys = " × ".join(_short_key(k) for k in axes) or "one job"
+    return f"{head}: {keys}, {size} job{'s' if size != 1 else ''}"[:250]
+
+
+def short_params(choices: Mapping[str, Any], values: Mapping[str, str], defaults: Mapping[str, str] | None,
+                 typed: tuple[str, ...] = ()) -> dict:
+    """The choices as short params, then each flattened config value that differs from the composed
+    defaults of these choices (all of them when the defaults are unknown) or that was typed (a key
+    in ``typed`` or under one), without ``_target_`` paths, ``None`` values or tracking settings."""
+    out = {k: str(choices[k]) for k in CHOICE_PARAMS if choices.get(k) not in (None, "")}
+    for key, value in values.items():
+        if (key.endswith("_target_") or value in ("None", "null") or key.startswith(("tracking.", "hydra."))
+                or key in out):
+            continue
+        if defaults is None or defaults.get(key) != value or any(key == t or key.startswith(t + ".") for t in typed):
+            out[key] = value
+    return out
+
+
+def comparable_metrics(metrics: Mapping[str, float], params: Mapping[str, float], criterion: str | None,
+                       cost: float | None) -> dict[str, float]:
+    """Every metric rounded, the method's own criterion as ``J_criterion`` and the tuned gains as
+    ``gain.<name>``."""
+    out = {k: rounded(float(v)) for k, v in metrics.items() if v is not None}
+    if cost is not None and math.isfinite(cost):
+        out["J_criterion"] = rounded(float(cost))
+    out.update({f"gain.{k}": rounded(float(v)) for k, v in params.items()})
+    return out
+
+
+def criterion_name(criterion: str | None) -> str:
+    """The criterion's short name: ``J_V`` of ``J_V = mean((L u - C L e_bar)^2)``."""
+    return (criterion or "").split("=")[0].split("(")[0].strip() or "cost"
+
+
+def job_description(doc: Mapping[str, Any]) -> str:
+    """One line: the verdict and J0 → J (or the error)."""
+    if doc.get("status") != "ok":
+        return f"{doc.get('status')}: {doc.get('error')}"
+    head = headline(doc.get("metrics") or {})
+    reasons = f" ({'; '.join(doc['reasons'])})" if doc.get("reasons") else ""
+    return f"{doc.get('verdict')}{reasons}" + (f": {head}" if head else "")
+
+
+def parent_description(command: str, axes: Mapping[str, list[str]], size: int, failures: list[tuple[str, str]],
+                       table: str) -> str:
+    """The sweep's command, axes, job count, failed jobs and its summary table (markdown)."""
+    lines = [f"`{command}`", "",
+             f"{size} jobs over " + ", ".join(f"{k} ∈ {{{', '.join(v)}}}" for k, v in axes.items()), "",
+             f"failed jobs: {len(failures)}" + "".join(f"\n- {where}: {err}" for where, err in failures), ""]
+    return "\n".join([*lines, table])[:60000]
+
+
+def sweep_metrics(rows: list[Mapping[str, Any]]) -> dict[str, float]:
+    """The parent's metrics: the best J and the mean J per method over the sweep's finished jobs."""
+    js = [(r.get("method"), r.get("J")) for r in rows if r.get("status") == "ok" and r.get("J") is not None]
+    if not js:
+        return {}
+    out = {"best_J": rounded(min(j for _, j in js))}
+    for method in sorted({m for m, _ in js if m}):
+        vals = [j for m, j in js if m == method]
+        out[f"mean_J.{method}"] = rounded(sum(vals) / len(vals))
+    return out
+
+
+def git_commit(folder: Path) -> str | None:
+    try:
+        res = subprocess.run(["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return res.stdout.strip() if res.returncode == 0 else None
+
+
+def provenance_tags(launcher: str | None) -> dict[str, str]:
+    """Git commit of the project, the source name, the user and the launcher."""
+    tags = {"mlflow.source.name": "python -m pipeline", "mlflow.source.type": "LOCAL",
+            "launcher": launcher or "basic"}
+    try:
+        tags["mlflow.user"] = getpass.getuser()
+    except Exception:  # noqa: BLE001 - no user name in some containers
+        tags["mlflow.user"] = os.environ.get("USER", "unknown")
+    commit = git_commit(Path(__file__).resolve().parents[2])
+    if commit:
+        tags["mlflow.source.git.commit"] = commit
+    return tags

@@ -1,0 +1,118 @@
+"""The stages of one run in order: acquire → prefilter → tune → validate (online methods: acquire and
+tune are one simulation), on the typed configuration :func:`pipeline.config.read` gives.
+
+The sequence tells the two kinds of method apart by type (:class:`~methods.base.OfflineMethod`,
+:class:`~methods.base.OnlineMethod`) and knows no method by name.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from methods.base import OnlineMethod, Progress
+from methods.core.controllers import LinearController
+from methods.core.errors import ConfigError
+from pipeline.config import RunConfig
+from pipeline.config.compose import make_controller
+from pipeline.data.recorded import RecordedData
+from pipeline.stages.acquire import acquire, read_recorded
+from pipeline.stages.prefilter import prefilter
+from pipeline.stages.state import JobState
+from pipeline.stages.tune import tune_offline, tune_online
+from pipeline.stages.validate import validate, validate_recorded
+
+__all__ = ["execute", "recorded_theta"]
+
+log = logging.getLogger("pipeline")
+
+
+def execute(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress | None = None) -> None:
+    """Run the stages, filling ``job``. Raises on any bad input."""
+    t_start = time.perf_counter()
+    comps, settings = run.components, run.settings
+    acq = settings.acquire
+    job.notes.extend(comps.notes)
+    method, plant = comps.method, comps.plant
+    job.method_name = method.name
+    if plant is not None:
+        job.input_range, job.shaded = plant.input_range, plant.shaded()
+        job.units = (plant.output_unit, plant.input_unit)
+        job.controller = make_controller(comps.controller_factory, plant.sample_time)
+        job.theta0 = None if acq.initial_params is None else \
+            job.controller.check_theta(acq.initial_params, key=acq.initial_params_key)
+
+    t0 = time.perf_counter()
+    if isinstance(method, OnlineMethod):
+        assert plant is not None and comps.source is not None and job.controller is not None  # (compose refuses else)
+        if job.theta0 is None:
+            raise ConfigError("acquire.initial_params", "online tuning needs initial gains")
+        job.raw, job.result = tune_online(method, plant, comps.source, job.controller, job.theta0, comps.streams)
+        job.data = job.raw
+        log.info("online: %.0f s simulated in %.3f s (%.0fx real time); final gains %s", job.raw.n * job.raw.ts,
+                 job.result.tune_time_s, job.result.metrics["realtime_factor"],
+                 {k: float(f"{v:.6g}") for k, v in job.result.params.items()})
+    else:
+        assert comps.solver is not None
+        if plant is not None:
+            job.raw = acquire(plant, comps.source, job.controller, job.theta0, acq, comps.streams,
+                              instrument=method.requires_instrument)
+        else:
+            assert comps.recording is not None
+            job.raw = read_recorded(comps.recording, launch_dir, instrument=method.requires_instrument)
+            job.controller = make_controller(comps.controller_factory, job.raw.ts)
+            job.theta0, notes = recorded_theta(comps.recording, run, job.controller, launch_dir)
+            job.notes.extend(notes)
+        job.timings["acquire_time_s"] = time.perf_counter() - t0
+        log.info("acquire: %d samples at ts=%g s in %.3f s", job.raw.n, job.raw.ts, job.timings["acquire_time_s"])
+        job.data = prefilter(job.raw, comps.prefilter)
+        job.result = tune_offline(method, comps.solver, job.data, job.controller, job.theta0, progress,
+                                  acq.initial_params_key)
+        log.info("tune: %s in %.3f s, cost %.6g, params %s", method.name, job.result.tune_time_s, job.result.cost,
+                 {k: float(f"{v:.6g}") for k, v in job.result.params.items()})
+
+    t0 = time.perf_counter()
+    m = method.reference_tf(job.raw.ts)
+    val = settings.validate
+    if plant is None:
+        job.validation = validate_recorded(job.raw, job.data, job.result, method, m, val.predictor,
+                                           comps.streams.prediction(), job.theta0)
+    else:
+        job.validation = validate(plant, job.raw, job.data, job.result, m, comps.streams,
+                                  reference=validation_reference(run, job.raw.ts, job.raw.n), warmup_s=acq.warmup_s,
+                                  repeats=val.repeats, method=method, predictor=val.predictor, theta0=job.theta0)
+    job.timings["validate_time_s"] = time.perf_counter() - t0
+    job.timings["total_time_s"] = time.perf_counter() - t_start
+    job.validation.metrics.update(job.timings)
+
+
+def recorded_theta(recording: RecordedData, run: RunConfig, controller: LinearController,
+                   launch_dir: Path) -> tuple[np.ndarray | None, list[str]]:
+    """θ0 of recorded data: the controller that took it (``plant.initial_params``, ``acquire.initial_params``
+    or the file's sidecar), or unknown (the controller group's default gains are not taken for it)."""
+    gains, key = recording.initial_gains(launch_dir)
+    acq = run.settings.acquire
+    if recording.initial_params is None and acq.initial_params is not None and acq.initial_params_key == \
+            "acquire.initial_params":
+        gains, key = acq.initial_params, "acquire.initial_params"
+    if gains is None:
+        return None, ["the controller that took the recorded data is unknown (state it as plant.initial_params "
+                      "or in the file's sidecar .json): initial_params is null"]
+    return controller.check_theta(gains, key=key), []
+
+
+def validation_reference(run: RunConfig, ts: float, n: int) -> np.ndarray | None:
+    """The reference of ``validate.reference`` at the experiment's sampling time, or None: the experiment's own."""
+    source = run.components.validation_source
+    if source is None:
+        return None
+    try:
+        reference = source.generate(ts)[1]
+    except ConfigError as err:
+        raise err.within("validate.reference") from None
+    if reference.size != n:
+        raise ConfigError("validate.reference.duration", "must give as many samples as the initial experiment")
+    return reference

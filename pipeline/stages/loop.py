@@ -1,0 +1,140 @@
+"""The simulation loop: every closed- and open-loop run of a plant (acquire, validate, online tuning).
+
+Inside one sample: measure y(k), compute u(k), apply u(k). The controller is a linear
+:class:`~methods.base.LoopController` (u = C_r r − C_y y, C_r = C_y for a 1-DOF loop on e = r − y,
+then an optional compensator) or an online method's per-sample :class:`~methods.base.Tuner`. A 1-DOF
+loop of a linear plant with no actuator or sensor nonlinearity is one closed-loop state-space
+system, simulated exactly and vectorised over samples; every other loop is stepped sample by sample.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from methods.base import Tuner
+from methods.core.results import LoopController
+from methods.core.transfer import DiscreteTF, FilterState
+from plants.base import Plant
+
+
+@dataclass(frozen=True, eq=False)
+class LoopData:
+    """Signals of one simulated experiment: reference, applied input, measured output.
+
+    ``y_true`` is the output without measurement noise and sensor quantisation, where the plant
+    knows it (:meth:`plants.base.Plant.true_output`); validation judges the loop on it.
+    """
+
+    r: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    y_true: np.ndarray | None = None
+
+
+def closed_loop(plant: Plant, controller: LoopController | DiscreteTF, r: np.ndarray,
+                seed: int | None = None) -> LoopData:
+    """Simulate the loop of ``plant`` and ``controller`` (a 1-DOF C(z) or a loop controller) on ``r``."""
+    lc = controller if isinstance(controller, LoopController) else LoopController(controller)
+    r = np.asarray(r, dtype=float)
+    compensator = lc.compensator
+    fast = compensator is None and lc.reference is None and plant.is_linear
+    if fast:
+        noise = plant.noise(r.size, seed)
+        y, u = _linear_loop(plant, lc.feedback, r, noise)
+        plant.reset(seed)
+        return LoopData(r=r, u=u, y=y, y_true=y - noise)
+    plant.reset(seed)
+    ctrl = FilterState(lc.feedback)
+    ref = None if lc.reference is None else FilterState(lc.reference)
+    n = r.size
+    u = np.empty(n)
+    y = np.empty(n)
+    known = plant.true_output() is not None
+    y_true = np.empty(n) if known else None
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(n):
+            if known:
+                y_true[k] = plant.true_output()
+            y[k] = plant.output()
+            v = ctrl.step(float(r[k]) - y[k]) if ref is None else ref.step(float(r[k])) - ctrl.step(y[k])
+            if compensator is not None:
+                v = compensator(v)
+            u[k] = plant.apply(v)
+            if not np.isfinite(y[k]) or abs(y[k]) > 1e150:
+                u[k + 1:] = np.nan
+                y[k + 1:] = np.nan
+                if known:
+                    y_true[k + 1:] = np.nan
+                break
+    return LoopData(r=r, u=u, y=y, y_true=y_true)
+
+
+def _linear_loop(plant, controller: DiscreteTF, r: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact closed loop of a state-space plant and a controller, as one state-space system.
+
+    With X = [x; x_c] and v = r − n: x_c⁺ = A_c x_c + B_c(v − C x), u = C_c x_c + D_c(v − C x),
+    x⁺ = A x + B u; outputs y = C x + n and u. Simulated in state space (not through closed-loop
+    polynomials, whose coefficients lose the integrator's exact y → r on clustered poles).
+    """
+    import control
+    from scipy import signal as sig
+
+    a, b, c = plant.ss
+    cs = control.ss(controller.to_control())
+    ac, bc, cc, dc = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (cs.A, cs.B, cs.C, cs.D))
+    n, m = a.shape[0], ac.shape[0]
+    dc = float(dc[0, 0])
+    big_a = np.zeros((n + m, n + m))
+    big_a[:n, :n] = a - dc * np.outer(b, c)
+    big_b = np.zeros(n + m)
+    big_b[:n] = b * dc
+    if m:
+        big_a[:n, n:] = np.outer(b, cc[0])
+        big_a[n:, :n] = -np.outer(bc[:, 0], c)
+        big_a[n:, n:] = ac
+        big_b[n:] = bc[:, 0]
+    out_c = np.zeros((2, n + m))
+    out_c[0, :n] = c
+    out_c[1, :n] = -dc * c
+    if m:
+        out_c[1, n:] = cc[0]
+    out_d = np.array([[0.0], [dc]])
+    v = r - noise
+    with np.errstate(over="ignore", invalid="ignore"):
+        _, out, _ = sig.dlsim((big_a, big_b[:, None], out_c, out_d, 1.0), v[:, None])
+    return out[:, 0] + noise, out[:, 1]
+
+
+def open_loop(plant: Plant, u: np.ndarray, seed: int | None = None) -> LoopData:
+    """Apply ``u`` to ``plant`` in open loop (the reference column holds ``u`` too)."""
+    ua, y = plant.simulate_open_loop(np.asarray(u, dtype=float), seed)
+    return LoopData(r=np.asarray(u, dtype=float), u=ua, y=y)
+
+
+def run_loop(plant: Plant, controller: LoopController | DiscreteTF, r: np.ndarray, seed: int | None,
+             n_warm: int = 0) -> LoopData:
+    """The closed loop on ``r``, after ``n_warm`` samples at r(0) that are run but not returned."""
+    if n_warm <= 0:
+        return closed_loop(plant, controller, r, seed)
+    full = np.concatenate([np.full(n_warm, r[0]), r])
+    d = closed_loop(plant, controller, full, seed)
+    return LoopData(r=d.r[n_warm:], u=d.u[n_warm:], y=d.y[n_warm:],
+                    y_true=None if d.y_true is None else d.y_true[n_warm:])
+
+
+def simulate(plant: Plant, tuner: Tuner, r: np.ndarray, seed: int | None) -> tuple[np.ndarray, np.ndarray, float]:
+    """The loop of ``plant`` and a per-sample controller ``tuner.step(r, y) -> u``: (u, y, wall time)."""
+    plant.reset(seed)
+    n = r.size
+    u = np.empty(n)
+    y = np.empty(n)
+    step, output, apply = tuner.step, plant.output, plant.apply
+    t0 = time.perf_counter()
+    for k in range(n):
+        yk = output()
+        y[k] = yk
+        u[k] = apply(step(float(r[k]), yk))
+    return u, y, time.perf_counter() - t0

@@ -1,0 +1,290 @@
+"""Benchmark figures (printed, never asserted in tests).
+
+    ddtune-bench            # all figures (or python -m pipeline.tools.bench)
+    ddtune-bench --quick    # skip the end-to-end subprocess timings
+
+Figures:
+
+* VRFT tune time at N = 2 000, 20 000 and 200 000 samples (G1, closed-loop step data, PID): the
+  cost must grow about linearly, so the time per sample is printed too;
+* the end-to-end wall time of ``python -m pipeline plant=g1 method=vrft`` (median of 3, with a warm
+  MLflow store) next to the bare import time of its dependency stack (hydra, numpy, scipy.signal,
+  python-control, pandas, matplotlib, the MLflow client and its SQL store); target ≤ 1.5×.
+
+* the M-VRFT-D tune stage of Table 1's Case 1 (target ≤ 0.1 s; the paper: 41.8 s in MATLAB) and the
+  whole Table-1 sweep with the joblib launcher on 2 workers (target ≤ 30 s).
+
+* the data-based prediction's time beside the run's tune + validate time (target ≤ 20 %), for a
+  periodic, a parametric and a virtual-response prediction.
+
+* a 200-job VRFT seed study (``plots=false``) through joblib, a private Ray and submitit's local
+  executor, each on 2 workers: jobs per second and the per-job overhead beyond the jobs' own
+  compute (``total_time_s``), i.e. (wall × workers − Σ compute) / jobs; target ≤ 0.3 s on joblib
+  and Ray (``--jobs`` sets the size).
+
+Later issues append their figures to :data:`BENCHMARKS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from methods.core.controllers import pid
+from methods.core.experiment import Experiment
+from methods.core.seeds import Streams
+from methods.frit_rls import FRITRLS
+from methods.mvrft import ModifiedVRFTD
+from methods.optim.cmaes import CMAES
+from methods.optim.least_squares import LeastSquares
+from methods.optim.pso import PSO
+from methods.vrft import VRFT
+from methods.vtiger.method import VTiger
+from pipeline import config
+from pipeline.config.compose import make_controller
+from pipeline.config.context import config_dir
+from pipeline.data.sources import Square
+from pipeline.stages.acquire import acquire
+from pipeline.stages.loop import closed_loop
+from pipeline.stages.prediction import predict
+from pipeline.stages.prefilter import prefilter
+from pipeline.stages.tune import tune_offline, tune_online
+from pipeline.stages.validate import validate
+from plants.linear import LinearPlant
+from plants.usm import UltrasonicMotor
+
+STACK = ("hydra, omegaconf, numpy, scipy.signal, control, pandas, matplotlib.pyplot, "
+         "mlflow.tracking, mlflow.store.tracking.sqlalchemy_store")
+
+
+def _best_of(fn: Callable[[], object], repeat: int = 5) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def vrft_scaling(sizes=(2_000, 20_000, 200_000)) -> list[tuple[str, str, str]]:
+    import numpy as np
+
+    ts = 0.01
+    plant = LinearPlant([64.0], [1.0, 8.0, 24.0, 32.0, 16.0], sample_time=ts, noise_std=1e-3, seed=0)
+    ctrl = pid(ts)
+    method = VRFT({"num": [1.0], "den": [1.0, 2.0, 1.0]}, filter="m1m")
+    rows = []
+    times = []
+    for n in sizes:
+        r = np.where((np.arange(n) // 1500) % 2 == 0, 1.0, -1.0)
+        data = closed_loop(plant, ctrl.tf([0.6, 0.381971, 0.23562]), r, seed=0)
+        exp = Experiment(ts=ts, t=np.arange(n) * ts, r=r, u=data.u, y=data.y)
+        t = _best_of(lambda exp=exp: method.tune(exp, ctrl, LeastSquares(), None), repeat=20 if n < 100_000 else 5)
+        times.append(t)
+        rows.append((f"VRFT tune, N = {n:,}", f"{t * 1e3:.2f} ms ({t / n * 1e9:.0f} ns/sample)", "≈ linear in N"))
+    rows.append((f"VRFT time growth, N = {sizes[-2]:,} → {sizes[-1]:,}", f"{times[-1] / times[-2]:.1f}×",
+                 f"≈ {sizes[-1] / sizes[-2]:.0f}× (linear)"))
+    return rows
+
+
+def _timed(cmd: list[str], cwd: Path) -> float:
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    elapsed = time.perf_counter() - t0
+    if res.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {res.stderr.strip().splitlines()[-1:]}")
+    return elapsed
+
+
+def end_to_end(repeat: int = 3) -> list[tuple[str, str, str]]:
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = Path(tmp)
+        run = [sys.executable, "-m", "pipeline", "plant=g1", "method=vrft"]
+        _timed(run, cwd)  # creates the store (schema migrations happen once per store)
+        runs = [_timed(run, cwd) for _ in range(repeat)]
+        imports = [_timed([sys.executable, "-c", f"import {STACK}"], cwd) for _ in range(repeat)]
+    e2e, imp = statistics.median(runs), statistics.median(imports)
+    return [("`python -m pipeline plant=g1 method=vrft` wall time", f"{e2e:.2f} s", ""),
+            ("bare import of the dependency stack", f"{imp:.2f} s", ""),
+            ("end-to-end / import", f"{e2e / imp:.2f}×", "≤ 1.5×")]
+
+
+def mvrft_d_case1(repeat: int = 5) -> list[tuple[str, str, str]]:
+    """Wall time of the M-VRFT-D tune stage, Case 1 (N = 2000), CMA-ES to convergence or 500 generations."""
+    import numpy as np
+
+    ts, n = 1e-3, 2000
+    t = np.arange(n) * ts
+    r = 15 * np.sin(2 * np.pi * t / 2)
+    c = pid(ts, form="velocity", bounds={"lb": [0, 0, 0], "ub": [400, 4, 2000]})
+    d0 = closed_loop(UltrasonicMotor(load=True), c.tf([4.0, 0.1, 1.0]), r, seed=0)
+    exp = Experiment(ts=ts, t=t, r=r, u=d0.u, y=d0.y)
+    method = ModifiedVRFTD({"num": [1e-6, 2e-3, 1.0], "den": [2.5e-5, 1e-2, 1.0]})
+    results = []
+    t_best = _best_of(lambda: results.append(method.tune(exp, c, CMAES(seed=0), np.array([4.0, 0.1, 1.0]))), repeat)
+    res = results[-1]
+    return [("M-VRFT-D tune, Case 1 (N = 2000)", f"{t_best:.3f} s ({len(res.history)} generations, "
+             f"{res.n_evals} evaluations)", "≤ 0.1 s (paper: 41.8 s in MATLAB)")]
+
+
+def table1_sweep() -> list[tuple[str, str, str]]:
+    """Wall time of the whole Table-1 sweep (21 jobs) with the joblib launcher on 2 workers."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = Path(tmp)
+        _timed([sys.executable, "-m", "pipeline", "plant=g1", "method=vrft", "data.duration=1"], cwd)  # store
+        t = _timed([sys.executable, "-m", "pipeline", "-m", "experiment=table1", "hydra/launcher=joblib",
+                    "hydra.launcher.n_jobs=2"], cwd)
+    return [("Table-1 sweep, 21 jobs, joblib on 2 workers", f"{t:.1f} s", "≤ 30 s")]
+
+
+def vtiger_nine() -> list[tuple[str, str, str]]:
+    """The nine V-Tiger tune stages of the G1–G9 preset (100 s step data, hold 1, PSO 40 × 60), one after another."""
+    import numpy as np
+    import yaml
+
+    conf = config_dir() / "plant"
+    ts, n = 0.01, 10000
+    zn = np.array([0.6, 0.381971, 0.23562])
+    total, worst = 0.0, ("", 0.0)
+    for i in range(1, 10):
+        spec = yaml.safe_load((conf / f"g{i}.yaml").read_text())
+        plant = LinearPlant(list(spec["num"]), list(spec["den"]), sample_time=ts)
+        c = pid(ts)
+        d = closed_loop(plant, c.tf(zn), np.ones(n))
+        exp = Experiment(ts=ts, t=np.arange(n) * ts, r=np.ones(n), u=d.u, y=d.y)
+        t0 = time.perf_counter()
+        VTiger(hold=1).tune(exp, c, PSO(seed=0), zn)  # as the preset
+        dt = time.perf_counter() - t0
+        total += dt
+        worst = max(worst, (f"g{i}", dt), key=lambda w: w[1])
+    return [("V-Tiger, nine tune stages G1–G9 (100 s data, PSO 40 × 60)", f"{total:.1f} s (slowest {worst[0]}: "
+             f"{worst[1]:.2f} s)", "≤ 3 s (naive prototype: 16.6 s per plant)")]
+
+
+def frit_rls_online() -> list[tuple[str, str, str]]:
+    """Wall time of the 80 s, 1 kHz online FRIT-RLS run of the 1-DOF preset (USM, load 28–48 s)."""
+    import numpy as np
+
+    plant = UltrasonicMotor(load_schedule=[[28.0, 48.0]])
+    c = pid(1e-3, form="filtered", tau=0.1)
+    method = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, compensator_a=20.0)
+    _, res = tune_online(method, plant, Square(amplitude=4.5, period=5.0, duration=80.0), c,
+                         np.array([1.0, 1.0, 0.1]), Streams(0))
+    dt = res.metrics["online_time_s"]  # the online loop (the frozen-gains loop beside it is timed apart)
+    return [("FRIT-RLS online, 80 s at 1 kHz (1-DOF, USM)", f"{dt:.2f} s ({80 / dt:.0f}× real time)",
+             "≤ 0.8 s (≥ 100× real time)")]
+
+
+#: The runs whose prediction cost is measured: (label, overrides).
+PREDICTION_CASES = (
+    ("VRFT, square wave (periodic)", ["plant=g1", "plant.delay_s=0.2", "plant.noise_std=0.002", "data=square",
+                                      "data.period=20", "data.duration=40", "controller=pi",
+                                      "acquire.initial_params={KP: 0.14, KI: 0.11}", "method=vrft",
+                                      "method.reference_model={num: [1], den: [1.5, 1]}"]),
+    ("VRFT, open-loop PRBS (output-error model)", ["plant=g1", "plant.noise_std=0.002", "data=prbs", "data.hold=50",
+                                                   "data.duration=40", "acquire.loop=open", "method=vrft",
+                                                   "method.reference_model={num: [1], den: [1, 2, 1]}"]),
+    ("V-Tiger, G1 step (virtual response)", ["plant=g1", "method=vtiger", "data.duration=60"]),
+    ("M-VRFT-D, USM Case 1 (output-error model)", ["plant=usm_load", "method=mvrft_d"]),
+)
+
+
+def prediction_cost(repeat: int = 3) -> list[tuple[str, str, str]]:
+    """The data-based prediction's time against the run's tune + validate time without it."""
+    import numpy as np
+
+    rows = []
+    for label, overrides in PREDICTION_CASES:
+        run = config.load([*overrides, "tracking.enabled=false", "validate.predictor=none"])
+        comps, acq = run.components, run.settings.acquire
+        ctl = make_controller(comps.controller_factory, comps.plant.sample_time)
+        th0 = ctl.check_theta(acq.initial_params, key=acq.initial_params_key)
+        raw = acquire(comps.plant, comps.source, ctl, th0, acq, comps.streams)
+        data = prefilter(raw, comps.prefilter)
+        m = comps.method.reference_tf(raw.ts)
+        base, pred = [], []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            res = tune_offline(comps.method, comps.solver, data, ctl, th0, None)
+            validate(comps.plant, raw, data, res, m, comps.streams)
+            base.append(time.perf_counter() - t0)
+            pred.append(predict(comps.method, data, res, "auto", comps.streams.prediction(), th0)[1])
+        b, p = float(np.median(base)), float(np.median(pred))
+        rows.append((f"prediction, {label}", f"{p * 1e3:.0f} ms = {100 * p / b:.0f} % of tune + validate "
+                                             f"({b * 1e3:.0f} ms)", "≤ 20 %"))
+    return rows
+
+
+#: The launchers of the seed study, each on 2 workers.
+LAUNCHERS = {
+    "joblib": ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"],
+    "ray (private)": ["hydra/launcher=ray", "hydra.launcher.ray.init.num_cpus=2"],
+    "submitit_local": ["hydra/launcher=submitit_local", "hydra.sweeper.max_batch_size=2"],
+}
+
+
+def launcher_overhead(jobs: int = 200, workers: int = 2) -> list[tuple[str, str, str]]:
+    """Wall time of a VRFT seed study per launcher, against the summed compute of its jobs."""
+    import json
+    import os
+
+    rows = []
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("MLFLOW_TRACKING_URI", None)
+    for name, extra in LAUNCHERS.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            cwd = Path(tmp)
+            cmd = [sys.executable, "-m", "pipeline", "-m", "plant=g1", "method=vrft", "data.duration=5",
+                   "plots=false", f"seed=range({jobs})", *extra]
+            t0 = time.perf_counter()
+            res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
+            wall = time.perf_counter() - t0
+            docs = [json.loads(p.read_text()) for p in cwd.glob("outputs/multirun/*/*/*/summary.json")]
+            if res.returncode != 0 or len(docs) != jobs:
+                rows.append((f"{jobs}-job seed study, {name}", f"failed ({len(docs)} summaries): "
+                             f"{(res.stderr.strip().splitlines() or [''])[-1][:200]}", ""))
+                continue
+            compute = sum(d["metrics"]["total_time_s"] for d in docs)
+            overhead = (wall * workers - compute) / jobs
+            rows.append((f"{jobs}-job VRFT seed study, {name} ({workers} workers)",
+                         f"{wall:.1f} s, {jobs / wall:.1f} jobs/s; compute {compute:.1f} s; overhead "
+                         f"{overhead:.2f} s/job; wall / (compute / {workers}) = {wall * workers / compute:.1f}×",
+                         "≤ 0.3 s/job" if name != "submitit_local" else ""))
+    return rows
+
+
+BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
+    ("vrft", vrft_scaling, False),
+    ("end_to_end", end_to_end, True),
+    ("mvrft_d", mvrft_d_case1, False),
+    ("table1", table1_sweep, True),
+    ("vtiger", vtiger_nine, False),
+    ("frit_rls", frit_rls_online, False),
+    ("prediction", prediction_cost, False),
+    ("launchers", launcher_overhead, True),
+]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="ddtune-bench", description="print benchmark figures")
+    ap.add_argument("--quick", action="store_true", help="skip the subprocess (end-to-end) figures")
+    ap.add_argument("--only", nargs="*", help=f"run only these: {', '.join(b[0] for b in BENCHMARKS)}")
+    ap.add_argument("--jobs", type=int, default=200, help="size of the launchers' seed study (default 200)")
+    args = ap.parse_args(argv)
+    print("| figure | value | target |\n|---|---|---|")
+    for name, fn, slow in BENCHMARKS:
+        if (args.only and name not in args.only) or (args.quick and slow):
+            continue
+        for row in (fn(jobs=args.jobs) if name == "launchers" else fn()):
+            print("| " + " | ".join(row) + " |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,175 @@
+"""Hydra callback of the pipeline: the MLflow store before jobs start, a sweep's parent run, the
+sweep's closing table (printed, and saved as ``summary.md`` / ``summary.csv`` in the sweep folder;
+see :mod:`pipeline.tracking.sweep`), and a non-zero exit when any job of a sweep failed or ended
+with a verdict in ``fail_on`` (each listed in one line).
+
+Hydra hands the callback its config; :func:`pipeline.config.context.launch_spec` reads it once.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig
+
+from methods.core.errors import one_line
+from pipeline.config.context import LaunchSpec, launch_spec, pin_sweep_dir
+from pipeline.config.environment import DOWN_ENV, KEYS_ENV, PARENT_ENV, SIZE_ENV, URI_ENV, sweep_keys, sweep_size
+from pipeline.record import names
+from pipeline.record.links import runs_url
+from pipeline.tracking.store import client, prepare, process_tags
+from pipeline.tracking.sweep import JobOutcome, sweep_failures, sweep_jobs, sweep_table
+
+log = logging.getLogger(__name__)
+
+#: Launchers whose jobs may run on other machines.
+CLUSTER_LAUNCHERS = ("ray_cluster", "slurm", "submitit_slurm")
+
+
+def check_output_dir(folder: Path, key: str) -> None:
+    """The run or sweep folder can be created and written, else one ``error:`` line and exit 1
+    (before Hydra would fail on it with a traceback)."""
+    probe = folder
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        print(f"error: {key}: {probe.resolve()} is a file, so {folder} cannot be created", file=sys.stderr, flush=True)
+        raise SystemExit(1)
+    if not os.access(probe, os.W_OK | os.X_OK):
+        print(f"error: {key}: {folder} cannot be created: {probe} is not writable", file=sys.stderr, flush=True)
+        raise SystemExit(1)
+
+
+def _size(axes: dict[str, list[str]]) -> int:
+    size = 1
+    for values in axes.values():
+        size *= len(values)
+    return size
+
+
+class PipelineCallback(Callback):
+    """Prepare tracking in the launching process and report a sweep's outcome."""
+
+    def __init__(self) -> None:
+        self._parent: str | None = None
+        self._uri: str | None = None
+        self._axes: dict[str, list[str]] = {}
+        self._exp: str | None = None
+        self._command = ""
+
+    def _setup(self, spec: LaunchSpec) -> tuple[str, str]:
+        """The store (created once, under a lock) or the server (checked once, with a short timeout)
+        in the launching process. A server that does not answer: the jobs run untracked without
+        trying again (``DOWN_ENV``), or, with ``tracking.required=true``, nothing runs (exit 1)."""
+        if spec.tracking is None or not spec.tracking.enabled:
+            return "", ""
+        try:
+            uri, exp_id = prepare(spec.tracking, os.getcwd())
+        except Exception as err:  # noqa: BLE001 - any store or server fault: one line
+            reason = " ".join(str(err).split()) or type(err).__name__
+            if spec.tracking.required:
+                print(f"error: tracking.required: {reason}", file=sys.stderr, flush=True)
+                raise SystemExit(1) from None
+            print(f"warning: not tracked: {reason}; the jobs run untracked (results in summary.json)",
+                  file=sys.stderr, flush=True)
+            os.environ[DOWN_ENV] = reason
+            return "", ""
+        # Jobs, in this process or in workers started after this point, log to exactly this store.
+        os.environ[URI_ENV] = uri
+        return uri, exp_id
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        spec = launch_spec(config)
+        check_output_dir(spec.run_dir, "hydra.run.dir")
+        self._setup(spec)
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        spec = launch_spec(config, sweep=True)
+        if spec.axes is not None:
+            os.environ[SIZE_ENV] = str(_size(spec.axes))
+            os.environ[KEYS_ENV] = ",".join(spec.axes)
+        check_output_dir(spec.sweep_dir, "hydra.sweep.dir")
+        pin_sweep_dir(config)
+        uri, exp_id = self._setup(spec)
+        if not uri:
+            return
+        if spec.launcher in CLUSTER_LAUNCHERS and uri.startswith("sqlite:"):
+            print(f"warning: hydra/launcher={spec.launcher}: the jobs log to the embedded store {uri}, which only "
+                  "this machine's jobs can reach; for jobs on other machines start `ddtune-server` and export "
+                  "MLFLOW_TRACKING_URI", file=sys.stderr, flush=True)
+        try:
+            self._open_parent(spec, uri, exp_id)
+        except Exception as err:  # noqa: BLE001 - the jobs are still logged, without a parent
+            log.warning("MLflow parent run could not be created (%s); jobs are logged without a parent", one_line(err))
+
+    def _open_parent(self, spec: LaunchSpec, uri: str, exp_id: str) -> None:
+        from mlflow.entities import Param
+
+        axes = spec.axes or {}
+        size = _size(axes)
+        self._command = "python -m pipeline -m " + " ".join(spec.overrides)
+        store = client(uri)
+        run = store.create_run(exp_id, run_name=names.sweep_name(axes, size, spec.preset),
+                               tags={"sweep.overrides": " ".join(spec.overrides)[:5000],
+                                     "sweep.dir": str(spec.sweep_dir.resolve()),
+                                     "mlflow.note.content": f"`{self._command}` (running)",
+                                     **names.provenance_tags(spec.launcher), **process_tags()})
+        self._parent, self._uri, self._axes, self._exp = run.info.run_id, uri, axes, exp_id
+        params = {f"sweep.{k}": ",".join(v) for k, v in axes.items()}
+        params.update({o.split("=", 1)[0].lstrip("+~"): o.split("=", 1)[1] for o in spec.overrides
+                       if "=" in o and o.split("=", 1)[0].lstrip("+~") not in axes})
+        params["jobs"] = str(size)
+        store.log_batch(run.info.run_id, params=[Param(k[:250], v[:6000]) for k, v in params.items()])
+        os.environ[PARENT_ENV] = self._parent
+        log.info("MLflow parent run %s for the sweep", self._parent)
+
+    def _close_parent(self, jobs: list[JobOutcome], failures: list[tuple[str, str]], table: str, sweep_dir: Path,
+                      expected: int | None) -> None:
+        assert self._uri is not None and self._parent is not None
+        store = client(self._uri)
+        rows = [{"method": (j.doc or {}).get("method"), "status": (j.doc or {}).get("status"),
+                 "J": ((j.doc or {}).get("metrics") or {}).get("J")} for j in jobs]
+        store.set_tag(self._parent, "sweep.failed_jobs", str(len(failures)))
+        store.set_tag(self._parent, "mlflow.note.content",
+                      names.parent_description(self._command, self._axes, expected or len(jobs), failures, table))
+        for key, value in names.sweep_metrics(rows).items():
+            store.log_metric(self._parent, key, value)
+        for name in ("summary.csv", "summary.md"):
+            if (sweep_dir / name).exists():
+                store.log_artifact(self._parent, str(sweep_dir / name))
+        store.set_terminated(self._parent, status="FAILED" if failures else "FINISHED")
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        spec = launch_spec(config)
+        sweep_dir = spec.sweep_dir
+        expected = sweep_size()
+        jobs = sweep_jobs(sweep_dir, self._uri, self._parent, expected)
+        table = ""
+        try:
+            table = sweep_table(jobs, sweep_keys(), sweep_dir)
+            if table:
+                print(table, flush=True)
+        except Exception as err:  # noqa: BLE001 - the table is a convenience; the summaries are safe
+            log.warning("no sweep table: %s", one_line(err))
+        failures = sweep_failures(jobs, spec.failing, expected)
+        if self._parent and self._uri:
+            try:
+                self._close_parent(jobs, failures, table, sweep_dir, expected)
+            except Exception as err:  # noqa: BLE001 - the jobs' own runs are closed already
+                log.warning("MLflow parent run could not be closed (%s)", one_line(err))
+            print(f"MLflow sweep: {runs_url(self._uri, self._exp)}" + (
+                "" if self._uri.startswith("http") else f"  (after: mlflow ui --backend-store-uri {self._uri})"),
+                flush=True)
+            os.environ.pop(PARENT_ENV, None)
+        for key in (SIZE_ENV, KEYS_ENV, DOWN_ENV):
+            os.environ.pop(key, None)
+        if failures:
+            for job_dir, error in failures:
+                print(f"error: {job_dir}: {error}", file=sys.stderr)
+            print(f"error: {len(failures)} job(s) of the sweep failed", file=sys.stderr)
+            raise SystemExit(1)

@@ -1,0 +1,125 @@
+"""A tracking server for sweeps on several machines: ``ddtune-server`` (``python -m pipeline.tracking.server``).
+
+Starts ``mlflow server`` with a SQLite (default) or PostgreSQL backend and artifacts served by the
+server itself (``--artifacts-destination``, proxied: the workers upload through HTTP and need no
+path of this machine), waits until it answers, and prints the line to export on the launching
+machine::
+
+    export MLFLOW_TRACKING_URI=http://127.0.0.1:5000
+
+It runs until Ctrl-C or SIGTERM, and stops the server with it. ``--host 0.0.0.0`` serves the other
+machines of a cluster (give ``--allowed-hosts`` the names they use to reach it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+
+def command(backend: str, artifacts: Path, host: str, port: int, workers: int,
+            allowed_hosts: str | None = None) -> list[str]:
+    """The ``mlflow server`` command line."""
+    cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", backend, "--serve-artifacts",
+           "--artifacts-destination", str(artifacts), "--host", host, "--port", str(port), "--workers", str(workers)]
+    if allowed_hosts:
+        cmd += ["--allowed-hosts", allowed_hosts]
+    return cmd
+
+
+def public_uri(host: str, port: int) -> str:
+    """The URI the workers use: this machine's name when the server listens on every interface."""
+    name = socket.getfqdn() if host in ("0.0.0.0", "::") else host
+    return f"http://{name}:{port}"
+
+
+def answers(uri: str, timeout: float = 1.0) -> bool:
+    try:
+        with urllib.request.urlopen(uri + "/health", timeout=timeout) as reply:
+            return reply.status == 200
+    except Exception:  # noqa: BLE001 - not up yet
+        return False
+
+
+def port_free(host: str, port: int) -> bool:
+    with socket.socket() as sock:
+        try:
+            sock.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="ddtune-server", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--host", default="127.0.0.1", help="interface to listen on (0.0.0.0: every one)")
+    ap.add_argument("--port", type=int, default=5000)
+    ap.add_argument("--root", default="outputs/server",
+                    help="folder of the SQLite store and the artifacts (default outputs/server)")
+    ap.add_argument("--backend-store-uri", default=None,
+                    help="e.g. postgresql://user:password@db-host/mlflow (default: sqlite:///<root>/mlflow.db)")
+    ap.add_argument("--artifacts-destination", default=None, help="default: <root>/artifacts")
+    ap.add_argument("--workers", type=int, default=2, help="server worker processes")
+    ap.add_argument("--allowed-hosts", default=None, help="Host headers the server accepts (MLflow's check)")
+    ap.add_argument("--timeout", type=float, default=120.0, help="seconds to wait for the server to answer")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(argv)
+    root = Path(args.root).resolve()
+    backend = args.backend_store_uri or f"sqlite:///{root / 'mlflow.db'}"
+    artifacts = Path(args.artifacts_destination).resolve() if args.artifacts_destination else root / "artifacts"
+    if not port_free(args.host, args.port):
+        print(f"error: --port: {args.host}:{args.port} is in use (another server?)", file=sys.stderr)
+        return 1
+    if backend.startswith("sqlite:///"):
+        Path(backend[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+    artifacts.mkdir(parents=True, exist_ok=True)
+    uri = public_uri(args.host, args.port)
+    local = f"http://127.0.0.1:{args.port}" if args.host in ("0.0.0.0", "::") else uri
+    # MLflow 3's server also starts a job runner (a pool of consumer processes for GenAI jobs) that
+    # tracking does not use: off unless asked for. The server stays in this process group, so that
+    # stopping this process (or its group) stops it.
+    env = {**os.environ}
+    env.setdefault("MLFLOW_SERVER_ENABLE_JOB_EXECUTION", "false")
+    proc = subprocess.Popen(command(backend, artifacts, args.host, args.port, args.workers, args.allowed_hosts),
+                            env=env)
+
+    def stop(*_):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        deadline = time.monotonic() + args.timeout
+        while not answers(local):
+            if proc.poll() is not None:
+                print(f"error: mlflow server exited with code {proc.returncode} (backend {backend})", file=sys.stderr)
+                return 1
+            if time.monotonic() > deadline:
+                print(f"error: --timeout: the server did not answer within {args.timeout:g} s", file=sys.stderr)
+                return 1
+            time.sleep(0.3)
+        print(f"tracking server up (backend {backend}, artifacts {artifacts}); on the launching machine:", flush=True)
+        print(f"export MLFLOW_TRACKING_URI={uri}", flush=True)
+        return proc.wait()
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,197 @@
+"""The MLflow store: where it is, its creation and repair, a tracking server's health, and the
+runs a killed process left RUNNING.
+
+The store is embedded by default: ``sqlite:///<launch dir>/outputs/mlflow.db`` with artifacts under
+``<launch dir>/outputs/mlartifacts``, both absolute, resolved once at launch. ``MLFLOW_TRACKING_URI``
+(or ``tracking.uri``) points at a tracking server instead. The store and the experiment are created
+by :class:`pipeline.tracking.callbacks.PipelineCallback` in the launching process, before any worker
+starts, because parallel jobs that create a fresh SQLite store at once crash on schema creation.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from methods.core.errors import UserError
+from pipeline.config.environment import DOWN_ENV, HTTP_DEFAULTS, URI_ENV
+from pipeline.config.schema import TrackingSettings
+
+if TYPE_CHECKING:
+    from mlflow.tracking import MlflowClient
+
+try:  # (POSIX; elsewhere the store's creation is not serialised)
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None
+
+
+log = logging.getLogger(__name__)
+
+DEFAULT_EXPERIMENT = "ddtune"
+
+
+def resolve_uri(settings: TrackingSettings, launch_dir: str | Path) -> tuple[str, str | None]:
+    """Tracking URI and artifact root (None for a server, which has its own): ``MLFLOW_TRACKING_URI``,
+    else ``tracking.uri``, else the embedded store under ``tracking.root`` (default ``<launch dir>/outputs``)."""
+    env = os.environ.get(URI_ENV)
+    if env:
+        return env, None
+    if settings.uri:
+        return str(settings.uri), None
+    root = Path(settings.root or Path(launch_dir) / "outputs").resolve()
+    return f"sqlite:///{root / 'mlflow.db'}", (root / "mlartifacts").as_uri()
+
+
+def client(uri: str) -> MlflowClient:
+    """An MLflow client of the store or server at ``uri``."""
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=uri)
+
+
+class TrackingError(UserError, RuntimeError):
+    """The tracking store or server cannot be used (the run goes on untracked unless required)."""
+
+
+def _db_path(uri: str) -> Path | None:
+    return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") else None
+
+
+@contextmanager
+def store_lock(uri: str):
+    """Serialise store creation and experiment set-up across processes: an exclusive lock on a
+    file next to the SQLite store (two processes migrating a new store at once corrupt it)."""
+    db = _db_path(uri)
+    if db is None or fcntl is None:
+        yield
+        return
+    db.parent.mkdir(parents=True, exist_ok=True)
+    with open(db.with_name(db.name + ".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def check_store(db: Path) -> None:
+    """Repair or refuse a store left half-created by an interrupted schema migration (a leftover
+    ``_alembic_tmp_*`` table): an empty one is removed and created again, one with runs refused."""
+    import sqlite3
+
+    if not db.exists():
+        return
+    with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
+        tables = {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
+        leftovers = sorted(t for t in tables if t.startswith("_alembic_tmp_"))
+        if not leftovers:
+            return
+        runs = con.execute("select count(*) from runs").fetchone()[0] if "runs" in tables else 0
+    if runs:
+        raise TrackingError(f"the store {db} was left half-migrated (a leftover {leftovers[0]} table) and holds "
+                            f"{runs} runs: back it up, then run `mlflow db upgrade sqlite:///{db}`")
+    log.warning("the store %s was left half-created (a leftover %s table) and holds no runs: created again", db,
+                leftovers[0])
+    db.unlink()
+
+
+def check_server(uri: str, timeout: float = 3.0) -> None:
+    """One request to a tracking server's health endpoint, with a short timeout."""
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout) as reply:
+            if reply.status >= 400:
+                raise TrackingError(f"the tracking server {uri} answers {reply.status}")
+    except TrackingError:
+        raise
+    except Exception as err:  # noqa: BLE001 - refused, timed out, DNS, HTTP error
+        raise TrackingError(f"the tracking server {uri} does not answer ({type(err).__name__}: "
+                            f"{str(err).splitlines()[0] if str(err) else ''})") from None
+
+
+def bound_http_retries() -> None:
+    for key, value in HTTP_DEFAULTS.items():
+        os.environ.setdefault(key, value)
+
+
+def ensure_experiment(uri: str, name: str, artifact_root: str | None) -> str:
+    """Create the store (if embedded) and the experiment once; return the experiment id. Runs of
+    this host whose process is gone (killed) are closed as KILLED on the way."""
+    if uri.startswith(("http://", "https://")):
+        if os.environ.get(DOWN_ENV):
+            raise TrackingError(os.environ[DOWN_ENV])
+        bound_http_retries()
+        check_server(uri)
+    with store_lock(uri):
+        db = _db_path(uri)
+        if db is not None:
+            check_store(db)
+        store = client(uri)
+        exp = store.get_experiment_by_name(name)
+        if exp is None:
+            location = f"{artifact_root}/{name}" if artifact_root else None
+            exp_id = store.create_experiment(name, artifact_location=location)
+        else:
+            exp_id = exp.experiment_id
+        close_stale_runs(store, exp_id)
+    return exp_id
+
+
+def process_tags() -> dict[str, str]:
+    """The tags that let a later launch tell a killed run from a running one."""
+    return {"ddtune.pid": str(os.getpid()), "ddtune.host": socket.gethostname()}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def search_all(store: MlflowClient, experiment_ids: list[str], filter_string: str = "", page: int = 1000):
+    """Every run that matches, page by page (a store of thousands of runs)."""
+    token = None
+    while True:
+        runs = store.search_runs(experiment_ids, filter_string=filter_string, max_results=page, page_token=token)
+        yield from runs
+        token = runs.token
+        if not token:
+            return
+
+
+def close_stale_runs(store: MlflowClient, experiment_id: str) -> int:
+    """Mark KILLED the RUNNING runs started on this host by a process that no longer exists."""
+    host = socket.gethostname()
+    try:
+        runs = list(search_all(store, [experiment_id], "attributes.status = 'RUNNING'"))
+    except Exception as err:  # noqa: BLE001 - a convenience; never blocks a launch
+        log.debug("stale runs not checked: %s", err)
+        return 0
+    closed = 0
+    for run in runs:
+        tags = run.data.tags
+        pid = tags.get("ddtune.pid")
+        if tags.get("ddtune.host") != host or not pid or not pid.isdigit() or _alive(int(pid)):
+            continue
+        store.set_tag(run.info.run_id, "ddtune.closed", f"its process ({pid} on {host}) was gone at a later launch")
+        store.set_terminated(run.info.run_id, status="KILLED")
+        closed += 1
+    if closed:
+        log.warning("closed %d run(s) left RUNNING by a process that was killed (status KILLED)", closed)
+    return closed
+
+
+def prepare(settings: TrackingSettings, launch_dir: str | Path) -> tuple[str, str]:
+    """Resolve the tracking URI and create the store and experiment if needed: (uri, experiment id)."""
+    uri, artifacts = resolve_uri(settings, launch_dir)
+    return uri, ensure_experiment(uri, settings.experiment or DEFAULT_EXPERIMENT, artifacts)

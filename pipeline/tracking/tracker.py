@@ -1,0 +1,149 @@
+"""The MLflow run of one job: params, metrics (batched), step metrics, tags, the input dataset and
+the artifacts, every call retried on SQLite lock contention and never allowed to lose the job's
+result (which ``summary.json`` holds first)."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from pipeline.tracking.store import client
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["Tracker"]
+
+
+class Tracker:
+    """The MLflow run of one job. Every call is best-effort: a tracking failure is logged, never
+    allowed to lose the job's result (which ``summary.json`` holds first)."""
+
+    def __init__(self, uri: str, experiment_id: str, run_name: str, tags: Mapping[str, str],
+                 parent_run_id: str | None = None):
+        from mlflow.entities import RunTag
+
+        self.uri = uri
+        self.experiment_id = experiment_id
+        self.client = client(uri)
+        tags = dict(tags)
+        tags["mlflow.runName"] = run_name
+        if parent_run_id:
+            tags["mlflow.parentRunId"] = parent_run_id
+        run = _retry(lambda: self.client.create_run(experiment_id, run_name=run_name,
+                                                    tags={k: str(v) for k, v in tags.items()}))
+        self.run_id: str = run.info.run_id
+        self._tag = RunTag
+        self._pending_steps: list[tuple[str, float, int]] = []
+        self._last_flush = time.perf_counter()
+
+    # -- logging ------------------------------------------------------------------------------
+    def log_params(self, params: Mapping[str, str]) -> None:
+        from mlflow.entities import Param
+
+        items = [Param(k[:250], str(v)) for k, v in params.items()]
+        for chunk in _chunks(items, 100):
+            _retry(lambda chunk=chunk: self.client.log_batch(self.run_id, params=chunk))
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        items = [Metric(k, float(v), now, step) for k, v in metrics.items() if v is not None]
+        for chunk in _chunks(items, 1000):
+            _retry(lambda chunk=chunk: self.client.log_batch(self.run_id, metrics=chunk))
+
+    def step_metric(self, key: str, value: float, step: int) -> None:
+        """Queue a step metric (e.g. best cost per iteration); flushed every few seconds."""
+        self._pending_steps.append((key, float(value), int(step)))
+        if time.perf_counter() - self._last_flush > 5.0:
+            self.flush()
+
+    def flush(self) -> None:
+        from mlflow.entities import Metric
+
+        if not self._pending_steps:
+            return
+        now = int(time.time() * 1000)
+        items = [Metric(k, v, now, s) for k, v, s in self._pending_steps]
+        self._pending_steps = []
+        self._last_flush = time.perf_counter()
+        for chunk in _chunks(items, 1000):
+            _retry(lambda chunk=chunk: self.client.log_batch(self.run_id, metrics=chunk))
+
+    def log_dataset(self, frame: pd.DataFrame, csv: Path, name: str | None = None) -> None:
+        """The experiment's data (``frame``, written to ``csv``) as the run's input dataset (name,
+        digest and source), so the UI's Datasets column shows which runs were tuned on the same data."""
+        import warnings
+
+        import mlflow.data
+        from mlflow.entities import DatasetInput, InputTag
+
+        with warnings.catch_warnings():  # (MLflow's hints on integer columns and on the source's kind)
+            warnings.simplefilter("ignore")
+            dataset = mlflow.data.from_pandas(frame, source=str(csv.resolve()), name=f"{name or 'experiment'} data")
+            entity = dataset._to_mlflow_entity()
+        _retry(lambda: self.client.log_inputs(self.run_id, [DatasetInput(entity, [InputTag("mlflow.data.context",
+                                                                                            "tuning")])]))
+
+    def set_tags(self, tags: Mapping[str, Any]) -> None:
+        items = [self._tag(k, str(v)[:5000]) for k, v in tags.items()]
+        _retry(lambda: self.client.log_batch(self.run_id, tags=items))
+
+    def log_artifacts(self, paths: Iterable[Path], folder: Path) -> None:
+        """The run folder's files as the run's artifacts, stored once.
+
+        With a local artifact store (the embedded one) the store gets a link to each file in the run
+        folder instead of a copy; a tracking server gets an upload (the run folder keeps its files).
+        """
+        root = self._local_artifact_root()
+        for p in paths:
+            if not p.exists():
+                continue
+            rel = p.parent.relative_to(folder).as_posix() if p.parent != folder else None
+            if root is not None:
+                dest = root / (rel or "") / p.name
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                if dest.is_symlink() or dest.exists():
+                    dest.unlink()
+                os.symlink(p.resolve(), dest, target_is_directory=p.is_dir())
+            elif p.is_dir():
+                where = p.name if rel is None else f"{rel}/{p.name}"
+                self.client.log_artifacts(self.run_id, str(p), artifact_path=where)
+            else:
+                self.client.log_artifact(self.run_id, str(p), artifact_path=rel)
+
+    def _local_artifact_root(self) -> Path | None:
+        """The run's artifact folder when the store is on this file system (None for a server)."""
+        from urllib.parse import unquote, urlparse
+
+        uri = self.client.get_run(self.run_id).info.artifact_uri
+        parsed = urlparse(uri)
+        if parsed.scheme == "file":
+            return Path(unquote(parsed.path))
+        if parsed.scheme == "" and uri.startswith("/"):
+            return Path(uri)
+        return None
+
+    def finish(self, ok: bool, status: str | None = None) -> None:
+        self.flush()
+        _retry(lambda: self.client.set_terminated(self.run_id, status=status or ("FINISHED" if ok else "FAILED")))
+
+
+def _chunks(items: list, size: int) -> list[list]:
+    """``items`` in lists of at most ``size`` (MLflow's batch limits: 100 params, 1000 metrics)."""
+    return [items[i:i + size] for i in range(0, len(items), size)]
+
+
+def _retry(fn, attempts: int = 5, wait: float = 0.2):
+    """Run ``fn``, retrying on SQLite lock contention between parallel jobs."""
+    for i in range(attempts):
+        try:
+            return fn()
+        except Exception as err:
+            if i == attempts - 1 or "locked" not in str(err).lower():
+                raise
+            time.sleep(wait * (2 ** i))
