@@ -55,17 +55,18 @@ class Method:
         return None
 
     def predict(self, data: Experiment, result: TuningResult, predictor: str = "auto", seed: Any = None,
-                theta0: np.ndarray | None = None) -> Prediction | None:
+                theta0: np.ndarray | None = None, target: np.ndarray | None = None) -> Prediction | None:
         """The tuned loop predicted from ``data`` alone, with bands, or None where the data cannot tell.
 
         The default suits any linear controller: :func:`methods.predict.predict_loop` (V-Tiger's
-        virtual response for a step, its periodic form for a periodic reference, a fitted
-        frequency response or output-error model for anything else). (Imported here: the
-        predictors load only in runs that predict.)
+        virtual response for a step, its periodic form for a periodic reference, combined figure
+        by figure with an output-error model, which reads any data). ``target`` (M r on the
+        data's scale) adds the predicted J and J0. (Imported here: the predictors load only in
+        runs that predict.)
         """
         from methods.predict import predict_loop
 
-        return predict_loop(data, result, predictor, seed, theta0)
+        return predict_loop(data, result, predictor, seed, theta0, target=target)
 
 
 class ReferenceModelMixin:

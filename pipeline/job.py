@@ -97,7 +97,10 @@ def _summary(ctx: JobContext, job: JobState, status: str, error: str | None, fir
              untracked: str | None, tracker: Tracker | None) -> tuple[dict[str, Any], Verdict | None]:
     """The ``summary.json`` document and the verdict (None for a run that did not complete)."""
     result, val = job.result, job.validation
-    if job.controller is not None and job.theta0 is not None:
+    open_loop = job.raw is not None and job.raw.meta.get("loop") == "open" and not job.raw.meta.get("online")
+    if open_loop:
+        initial = None  # no controller took the data: there is no initial loop
+    elif job.controller is not None and job.theta0 is not None:
         initial = job.controller.named(job.theta0)
     elif job.raw is not None and job.raw.meta.get("recorded"):
         initial = None  # the controller that took the data is unknown
@@ -105,7 +108,8 @@ def _summary(ctx: JobContext, job: JobState, status: str, error: str | None, fir
         initial = first.initial_params
     verdict = None
     if not error:
-        verdict = judge(val.metrics, result, val.loop, job.raw, job.input_range, job.theta0, job.method_name)
+        verdict = judge(val.metrics, result, val.loop, job.raw, job.input_range, job.theta0, job.method_name,
+                        dead_zone=job.dead_zone, linear=job.linear)
         if verdict.bad:
             log.warning("verdict %s: %s", verdict.verdict, "; ".join(verdict.reasons))
     notes = job.notes + (val.notes if val is not None else []) + ([f"not tracked: {untracked}"] if untracked else [])

@@ -73,6 +73,11 @@ class Plant(ABC):
         return False
 
     @property
+    def has_dead_zone(self) -> bool:
+        """True if the plant has an input dead zone (a band of inputs that do not move it)."""
+        return False
+
+    @property
     def prediction_caveat(self) -> str:
         """What a data-based prediction (which assumes a linear plant) cannot know about this plant."""
         if self.is_linear:

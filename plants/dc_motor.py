@@ -86,6 +86,10 @@ class DCMotor(Plant):
     input_unit = "V"
 
     @property
+    def has_dead_zone(self) -> bool:
+        return self.friction_v > 0  # (the friction band)
+
+    @property
     def input_range(self) -> tuple[float, float]:
         return self.input_limits
 

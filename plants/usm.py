@@ -147,6 +147,10 @@ class UltrasonicMotor(Plant):
         self.reset()
 
     # -- what the methods may be told about (for tests and docs) ---------------------------------
+    @property
+    def has_dead_zone(self) -> bool:
+        return max(self.dead_zone_pos, self.dead_zone_neg, self.load_dead_zone) > 0
+
     def effective_dead_zone(self, loaded: bool | None = None) -> float:
         """Mean of the two dead-zone widths with or without the load (the â a method should find)."""
         loaded = self.load if loaded is None else loaded

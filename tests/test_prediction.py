@@ -118,15 +118,37 @@ def test_periodic_prediction_of_noise_free_data_is_the_true_loop():
         assert lo <= truth[k] <= hi, k
 
 
-def test_a_crossover_below_the_lowest_harmonic_is_unknown_not_a_number():
-    """A sluggish PI crosses |L| = 1 below the square wave's first harmonic (0.31 rad/s): the data
-    cannot tell its phase margin."""
+def test_a_crossover_below_the_lowest_harmonic_is_unknown_to_the_periodic_predictor_not_to_auto():
+    """A sluggish PI crosses |L| = 1 below the square wave's first harmonic (0.31 rad/s): the periodic
+    predictor cannot tell its phase margin; ``auto`` takes it from the output-error model, which
+    reads the whole record, and says where each figure comes from."""
     plant = LinearPlant(*G1, sample_time=TS, delay_s=0.2)
-    pred = predict_loop(square_experiment(plant, [0.3, 0.1]), result_for([0.083, 0.062]), seed=0)
-    true_wc = loop_margins(plant.linear_model(), result_for([0.083, 0.062]).loop.feedback)["gain_crossover_rad_s"]
-    assert true_wc < 2 * np.pi / 20
-    assert "phase_margin_deg" in pred.unknown and "phase_margin_deg" not in pred.figures
-    assert "gain_margin_db" in pred.figures
+    data, tuned = square_experiment(plant, [0.3, 0.1]), result_for([0.083, 0.062])
+    truth = loop_margins(plant.linear_model(), tuned.loop.feedback)
+    assert truth["gain_crossover_rad_s"] < 2 * np.pi / 20
+    periodic = predict_loop(data, tuned, "periodic", seed=0)
+    assert "phase_margin_deg" in periodic.unknown and "phase_margin_deg" not in periodic.figures
+    assert "gain_margin_db" in periodic.figures
+    auto = predict_loop(data, tuned, seed=0)
+    assert "phase_margin_deg" not in auto.unknown
+    assert auto.figures["phase_margin_deg"] == pytest.approx(truth["phase_margin_deg"], abs=5.0)
+    assert any(n.startswith("figures from periodic:") and "parametric: " in n and "phase_margin_deg" in
+               n.split("parametric: ")[1] for n in auto.notes), auto.notes
+
+
+def test_combine_takes_the_narrowest_of_agreeing_bands_and_widens_over_a_disagreement():
+    from methods.core.results import Prediction
+    from methods.predict import combine
+
+    a = Prediction(figures={"overshoot_pct": 10.0, "phase_margin_deg": 40.0}, bands={
+        "overshoot_pct": (8.0, 12.0), "phase_margin_deg": (39.0, 41.0)}, stable=True)
+    b = Prediction(figures={"overshoot_pct": 11.0, "phase_margin_deg": 60.0, "gain_margin_db": 6.0}, bands={
+        "overshoot_pct": (10.5, 11.5), "phase_margin_deg": (58.0, 62.0), "gain_margin_db": (5.0, 7.0)}, stable=True)
+    c = combine({"periodic": a, "parametric": b}, ("periodic", "parametric"))
+    assert c.figures["overshoot_pct"] == 11.0 and c.bands["overshoot_pct"] == (10.5, 11.5)  # agree: narrowest
+    assert c.figures["phase_margin_deg"] == 40.0 and c.bands["phase_margin_deg"] == (39.0, 62.0)  # disagree
+    assert c.figures["gain_margin_db"] == 6.0  # only one gives it
+    assert any("disagree" in n and "phase_margin_deg 40 (periodic) vs 60 (parametric)" in n for n in c.notes)
 
 
 def test_negative_integral_gain_is_predicted_unstable():
@@ -148,6 +170,23 @@ def test_output_error_fit_recovers_a_known_plant():
     assert model.b[0] == pytest.approx(0.05, rel=0.02) and model.f[1] == pytest.approx(-0.95, abs=0.003)
     se = np.sqrt(np.diag(model.cov))
     assert abs(model.f[1] + 0.95) < 4 * se[1]  # the covariance is the right size
+
+
+def test_output_error_fit_finds_a_long_delay_and_says_which_it_cannot_tell_apart():
+    """A 20-sample delay behind a slow lag, through a closed loop's smooth input: the search over
+    delays finds it (the FIR estimate alone reads 101 samples), and the delays that fit within the
+    noise are listed."""
+    from methods.predict.parametric import delay_uncertainty
+
+    g = DiscreteTF(np.r_[np.zeros(20), 0.02], [1.0, -0.98], TS)
+    u = np.repeat(np.random.default_rng(1).choice([-1.0, 1.0], 60), 100)
+    u = DiscreteTF([0.1], [1.0, -0.9], TS).filter(u)  # (a smooth input, as a loop's is)
+    y = g.filter(u) + 0.005 * np.random.default_rng(2).standard_normal(u.size)
+    model = fit_oe(u, y, TS)
+    assert model.order == 1 and abs(model.delay - 20) <= 1, (model.order, model.delay)
+    assert model.delay not in model.rival_delays and all(abs(d - model.delay) <= 3 for d in model.rival_delays)
+    said = delay_uncertainty(model)
+    assert said == "" if not model.rival_delays else said.startswith("; delays ")
 
 
 @pytest.mark.parametrize("predictor", ["parametric", "spectral"])
@@ -172,7 +211,10 @@ def test_every_method_gets_a_prediction_compared_with_the_truth(run):
     doc, out = run(*SQUARE, "method=none", "plots=true")
     m = doc["metrics"]
     for k in ("overshoot_pct", "settling_time_s", "gain_margin_db", "phase_margin_deg"):
-        assert f"predicted_{k}" in m and f"predicted_{k}_band" in m, k
+        assert f"predicted_{k}" in m, k
+        assert m[f"predicted_{k}_lo"] <= m[f"predicted_{k}"] <= m[f"predicted_{k}_hi"], k
+        assert m[f"prediction_covered_{k}"] == float(m[f"predicted_{k}_lo"] <= m[f"predicted_{k}"] -
+                                                     m[f"prediction_error_{k}"] <= m[f"predicted_{k}_hi"]), k
         assert f"prediction_error_{k}" in m, k
     assert abs(m["prediction_error_overshoot_pct"]) < 3 and abs(m["prediction_error_phase_margin_deg"]) < 5
     assert m["prediction_covered"] in (0.0, 1.0) and m["predict_time_s"] > 0
@@ -186,7 +228,13 @@ def test_recorded_square_wave_gets_its_verdict_from_the_prediction(run):
                  "plant.initial_params={KP: 0.14, KI: 0.11}")
     assert rec["status"] == "ok", rec["error"]
     assert "predicted_phase_margin_deg" in rec["metrics"] and "prediction_covered" not in rec["metrics"]
-    assert any(r.startswith("predicted overshoot") and "±" in r for r in rec["reasons"]), rec["reasons"]
+    m = rec["metrics"]
+    # the initial loop predicted from its own data: J and J0 the same, over the same stretch
+    assert m["predicted_J"] == pytest.approx(m["predicted_J0"], rel=1e-3) and "predicted_J_hi" in m
+    line = f"overshoot {m['predicted_overshoot_pct']:.3g} % [{m['predicted_overshoot_pct_lo']:.3g}, "
+    assert rec["verdict"] == "no_better" and any("not below the initial controller's predicted J0" in r
+                                                 for r in rec["reasons"]), rec["reasons"]
+    assert line in rec["notes"][[n.startswith("predicted ") for n in rec["notes"]].index(True)]
 
 
 def test_predicted_unstable_is_the_verdict_of_recorded_data(run):
@@ -220,13 +268,15 @@ def test_bad_predictor_is_a_config_error(run):
 
 @pytest.mark.slow
 def test_the_prediction_study_over_ten_seeds():
-    """The README's study: G1-G9 + 0.2 s delay, two 40 s experiments, 10 noise seeds."""
-    from pipeline.tools.prediction_study import FIGURES, judge, study
+    """The docs' study: G1-G9 + 0.2 s delay, two 40 s experiments, 10 noise seeds."""
+    from pipeline.tools.prediction_study import FIGURES, claims, judge_rows, study
 
-    df = study(seeds=range(10), jobs=2)
+    df = study("g", seeds=range(10), jobs=2)
     assert len(df) == 9 * 2 * 10 * 2
-    assert (df["stable"] == df["predicted_stable"].fillna(True)).all()  # every unstable loop predicted so
-    j = judge(df)
+    c = claims(df)
+    assert c["stability_right"] == 1.0 and c["false_improved"] == 0
+    assert c["reported"] >= 0.9 and c["right"] >= 0.95 and c["covered"] >= 0.9, c
+    j = judge_rows(df)
     for kind in ("closed_square", "open_prbs"):
         pick = (df["kind"] == kind) & (df["controller"] == "initial PI")
         for k in FIGURES:
@@ -234,6 +284,27 @@ def test_the_prediction_study_over_ten_seeds():
             judged = status.isin(["right", "wrong"])
             assert (status[judged] == "right").mean() >= 0.9, (kind, k)
             assert j.loc[pick, f"{k}_covered"].dropna().mean() >= 0.85, (kind, k)
+
+
+@pytest.mark.slow
+def test_the_extended_prediction_study_meets_its_claims():
+    """The docs' extended study: resonant, non-minimum-phase, integrating, dead-time and stiff plants,
+    square-wave and PRBS records, 10 seeds, three controllers each: at least 90 % of the figures
+    whose truth is defined are reported, 95 % of those within tolerance, 90 % of the truths inside
+    their bands, stability right in every run, and no recorded-data verdict "improved" where the
+    tuned loop's true J is not below J0."""
+    from pipeline.tools.prediction_study import claims, study
+
+    df = study("extended", seeds=range(10), jobs=2)
+    assert len(df) == 5 * 2 * 10 * 3
+    assert set(df["plant"]) == {"resonant", "nonminimum_phase", "integrating", "dead_time", "stiff"}
+    c = claims(df)
+    assert c["reported"] >= 0.9 and c["right"] >= 0.95 and c["covered"] >= 0.9, c
+    assert c["stability_right"] == 1.0 and c["false_improved"] == 0, c
+    closed = df[df["kind"].str.startswith("closed")]
+    assert closed["recorded_verdict"].notna().all()
+    worse = closed[(closed["controller"] != "initial PI") & ~(closed["J"] < closed["J0"])]
+    assert len(worse) > 0 and (worse["recorded_verdict"] != "improved").all()  # (the claim is not empty)
 
 
 def test_vtiger_finds_the_step_in_a_square_wave_record_and_names_a_short_one(run):

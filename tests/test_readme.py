@@ -30,6 +30,10 @@ ELSEWHERE = ("ddtune-server",)
 CLUSTER = ("hydra/launcher=ray_cluster", "hydra/launcher=slurm")
 
 
+#: The verdict a document states beside a command, in its comment: ``# verdict no_better: ...``.
+STATED = re.compile(r"#.*\bverdict (unstable|suspect|no_better|improved)\b")
+
+
 def documented_commands() -> list[list[str]]:
     """The project's commands in the documents' bash blocks, as argument lists (comments and
     continuations resolved, ``&&`` chains split, each command once, in document order)."""
@@ -43,7 +47,13 @@ def documented_commands() -> list[list[str]]:
                     project = module or (bool(argv) and argv[0] in SCRIPTS)
                     if project and argv[0] not in ELSEWHERE and argv not in out:
                         out.append(argv)
+                        if m := STATED.search(line):
+                            VERDICT_STATED[tuple(argv)] = m.group(1)
     return out
+
+
+#: Commands whose document states a verdict other than ``improved`` beside them (and why).
+VERDICT_STATED: dict[tuple[str, ...], str] = {}
 
 
 def _is_run(argv: list[str]) -> bool:
@@ -77,7 +87,8 @@ def test_documented_single_run(store, tmp_path, command):
         return
     doc, _ = run(*overrides)
     assert doc["status"] == "ok", doc["error"]
-    assert doc["verdict"] == "improved", doc["reasons"]
+    # a verdict other than improved is stated beside the command, with its reason
+    assert doc["verdict"] == VERDICT_STATED.get(tuple(command), "improved"), doc["reasons"]
 
 
 @pytest.mark.parametrize("command", SWEEPS, ids=lambda c: " ".join(_overrides(c))[:70])

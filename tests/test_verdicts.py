@@ -51,3 +51,74 @@ def test_fail_on_and_strict_exit_1(run, capsys):
     doc, _ = run("plant=g1", "method=none", "data.duration=20", "fail_on=[unstable]")  # not a failure here
     bad, _ = run("plant=g1", "fail_on=[sideways]", "data.duration=5", expect_fail=True)
     assert bad["error"] == "fail_on: unknown verdict(s) ['sideways']; choose from improved, no_better, suspect, unstable"
+
+
+def test_an_unstable_loop_has_no_margins_and_reports_leave_it_out_of_means(run):
+    doc, _ = run("plant=g4", "data.duration=60")
+    m = doc["metrics"]
+    assert doc["verdict"] == "unstable" and m["closed_loop_stable"] == 0.0
+    assert not {"gain_margin_db", "phase_margin_deg"} & set(m), m.keys()
+    assert any("it has no margins" in n for n in doc["notes"])
+
+
+def test_hardly_moves_speaks_of_a_dead_zone_only_where_there_is_one(run):
+    """An open-loop record compares nothing (r is the input, y another unit); a closed loop that barely
+    responds is suspect without being blamed on a dead zone the plant does not have."""
+    doc, _ = run("plant=tf", "plant.num=[0.01]", "plant.den=[1, 1]", "acquire.loop=open", "data=prbs",
+                 "data.duration=20")
+    assert not any("hardly moves" in r for r in doc["reasons"]), doc["reasons"]
+    slow, _ = run("plant=tf", "plant.num=[1]", "plant.den=[1e6, 1]", "data.duration=20",
+                  "reference_model@method.reference_model=unit_second_order")
+    said = [r for r in slow["reasons"] if "hardly moves" in r]
+    assert slow["verdict"] == "suspect" and said and "dead zone" not in said[0], slow["reasons"]
+    usm, _ = run("plant=usm_load", "method=mvrft_d", "controller=pi")
+    assert any("never have left its dead zone" in r for r in usm["reasons"])
+
+
+def test_a_negligible_j0_reports_no_j(run):
+    """A plant so slow that neither the loop nor M r moves: J0 ≈ 0, and J says nothing."""
+    doc, _ = run("plant=tf", "plant.num=[1]", "plant.den=[1e6, 1]", "data.duration=20")
+    m = doc["metrics"]
+    assert "J" not in m and "J0" not in m and not any(k.startswith("predicted_J") for k in m)
+    assert any(n.startswith("J0 = ") and "negligible" in n for n in doc["notes"])
+    assert doc["verdict"] != "improved"
+
+
+def test_recorded_data_is_improved_only_when_the_band_of_j_lies_below_j0(run):
+    sim, out = run("plant=g1", "data=square", "data.duration=40", "data.period=20", "plant.noise_std=0.002")
+    rec, _ = run("plant=recorded", f"plant.path={out / 'experiment.csv'}",
+                 "reference_model@method.reference_model=unit_second_order")
+    m = rec["metrics"]
+    assert rec["verdict"] == "improved" and m["predicted_J_hi"] < m["predicted_J0"]
+    assert rec["reasons"][0].startswith("predicted overshoot"), rec["reasons"]
+    # the same prediction with its band reaching J0 is no evidence
+    from pipeline.stages.verdict import judge
+
+    straddles = {**m, "predicted_J_hi": 1.5 * m["predicted_J0"]}
+    v = judge(straddles, None, None, None, None, None, "vrft")
+    assert v.verdict == "suspect" and "cannot tell the tuned loop from the initial one" in v.reasons[0]
+    worse = {**m, "predicted_J": 1.1 * m["predicted_J0"], "predicted_J_hi": 1.2 * m["predicted_J0"]}
+    assert judge(worse, None, None, None, None, None, "vrft").verdict == "no_better"
+
+
+def test_a_step_prediction_keeps_vtigers_steady_state_checks_as_notes(run, caplog):
+    """VRFT on a step record that has not settled at its end: the A6 check belongs to V-Tiger, so a
+    VRFT run says it only as a note of the prediction (whose virtual response it leaves out, the
+    output-error model giving the figures), never as a warning."""
+    doc, _ = run("plant=g1", "data.duration=4")
+    assert doc["status"] == "ok"
+    assert not [r for r in caplog.records if r.levelname == "WARNING" and "assumption A6" in r.getMessage()]
+    assert any(n.startswith("virtual: left out") and "assumption A6" in n for n in doc["notes"]), doc["notes"]
+
+
+def test_reference_model_auto_scales_to_a_periodic_record_with_dead_time(run):
+    """A square-wave record of a plant with 1.5 s of dead time whose initial loop settles within the
+    half period: auto takes M from its mean response to the reference's edge, and says so."""
+    sim, out = run("plant=tf", "plant.num=[1]", "plant.den=[2, 1]", "plant.delay_s=1.5", "plant.sample_time=0.05",
+                   "plant.noise_std=0.005", "data=square", "data.period=60", "data.duration=180", "controller=pi",
+                   "acquire.initial_params={KP: 0.67, KI: 0.22}")
+    assert sim["status"] == "ok", sim["error"]
+    rec, _ = run("plant=recorded", f"plant.path={out / 'experiment.csv'}", "controller=pi")
+    assert rec["status"] == "ok", rec["error"]
+    said = [n for n in rec["notes"] if n.startswith("method.reference_model: auto gives M(s) = 1/(")]
+    assert said and "mean response to the reference's largest edge" in said[0], rec["notes"]

@@ -188,7 +188,7 @@ def test_g1_g9_claims_on_the_true_loop(tmp_path):
         m, where = d["metrics"], (d["plant"], d["seed"])
         assert m["feasible"] == 1.0, where
         assert m["overshoot_pct"] <= 3.0, where
-        assert m["settling_time_s"] < m["initial_virtual_settling_time_s"], where
+        assert m["settling_time_s"] < min(m["initial_settling_time_s"], m["initial_virtual_settling_time_s"]), where
         assert m["gain_margin_db"] >= 3.0 and m["phase_margin_deg"] >= 20.0, where
         assert m["virtual_error_max"] < 2e-3, where
 

@@ -10,10 +10,11 @@ defaults:
 data:
   duration: 100.0
 method:
-  # Double the period of the periodic extension by continuing the data's settled tail: with the plain
-  # extension the good candidates for the integrating G4 have tails that reach the end of the period,
-  # and whether the swarm finds one that does not depends on the seed (see the README's seed study).
-  hold: 1
+  # Triple the period of the periodic extension by continuing the data's settled tail. With the
+  # plain extension (hold 0) the integrating G4's fast candidates creep back to the reference so
+  # slowly that their tails reach the end of the period, and the swarm meets the paper's claim on
+  # 2 of 8 seeds; hold 1 on 6 of 8, hold 2 on 8 of 8 (see docs/methods/vtiger.md, seed study).
+  hold: 2
 
 hydra:
   sweeper:

@@ -75,6 +75,48 @@ def closed_loop_poles(g: DiscreteTF, c: DiscreteTF) -> np.ndarray:
     return np.roots(p) if p.size > 1 else np.array([])
 
 
+def _without_common_ones(b: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``b``, ``a`` (ascending powers of z⁻¹) with the factors (1 − z⁻¹) they share divided out: a
+    PID with KI = 0 over the PID's common denominator has a pole and a zero at z = 1 that cancel."""
+    b, a = np.asarray(b, dtype=float), np.asarray(a, dtype=float)
+    scale_b, scale_a = np.sum(np.abs(b)) or 1.0, np.sum(np.abs(a)) or 1.0
+    while b.size > 1 and a.size > 1 and abs(np.sum(b)) <= 1e-12 * scale_b and abs(np.sum(a)) <= 1e-12 * scale_a:
+        b, a = (-np.cumsum(p)[:-1] for p in (b, a))  # p(x) = (x − 1) q(x) with x = z⁻¹: q = −cumsum(p)
+    return b, a
+
+
+def has_integrator(tf: DiscreteTF) -> bool:
+    """Whether ``tf`` has a pole at z = 1 that its zeros do not cancel (integral action: its loop
+    follows a step exactly)."""
+    b, a = _without_common_ones(tf.b, tf.a)
+    return bool(a.size > 1 and abs(np.sum(a)) <= 1e-12 * (np.sum(np.abs(a)) or 1.0) and abs(np.sum(b)) > 0)
+
+
+def closed_loop_dc_gain(g: DiscreteTF, c: DiscreteTF, reference: DiscreteTF | None = None) -> float:
+    """T(1): the steady output per unit step of r of the loop u = C_r r − C y around the plant ``g``
+    (``reference`` is C_r; None: C_r = C, the 1-DOF loop on e = r − y).
+
+    T = C_r G / (1 + C G), evaluated on the polynomials at z = 1, so a pole at z = 1 in C or G (integral
+    action) gives 1 exactly. NaN where the characteristic polynomial vanishes at z = 1 (no steady state).
+
+    >>> from methods.core.transfer import DiscreteTF
+    >>> g = DiscreteTF([0.0, 0.5], [1.0, -0.5], 0.1)                    # G(1) = 1
+    >>> closed_loop_dc_gain(g, DiscreteTF([2.0], [1.0], 0.1))             # P control: 2/(1 + 2)
+    0.6666666666666666
+    >>> closed_loop_dc_gain(g, DiscreteTF([1.0, 0.0], [1.0, -1.0], 0.1))  # integral action
+    1.0
+    """
+    (gb, ga), (cb, ca) = _without_common_ones(g.b, g.a), _without_common_ones(c.b, c.a)
+    bg, ag, bc, ac = (float(np.sum(p)) for p in (gb, ga, cb, ca))
+    char = ag * ac + bg * bc
+    if char == 0 or not np.isfinite(char):
+        return float("nan")
+    if reference is None:
+        return bg * bc / char
+    br, ar = (float(np.sum(p)) for p in _without_common_ones(reference.b, reference.a))
+    return float("nan") if ar == 0 else br * bg * ac / (ar * char)
+
+
 def require_stabilising(g: DiscreteTF, c: DiscreteTF, key: str) -> None:
     """Refuse a controller ``c`` that does not stabilise the plant model ``g`` (its closed-loop
     poles on or outside the unit circle), naming the config ``key`` of its gains."""
@@ -85,12 +127,16 @@ def require_stabilising(g: DiscreteTF, c: DiscreteTF, key: str) -> None:
                                f"{radius:.4f})")
 
 
-def frequency_margins(loop: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def frequency_margins(loop: np.ndarray, omega: np.ndarray, nearest: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Gain margin (dB) and phase margin (deg) of loop frequency responses L (P, F) on a grid ω (F,).
 
     GM = −20 log₁₀|L| where the phase crosses −180° (Im L changes sign with Re L < 0), the smallest
-    over all crossings; PM = 180° + ∠L where |L| crosses 1, the smallest in magnitude. ``inf``
-    where there is no crossing. L is interpolated linearly between grid points at each crossing.
+    over all crossings (a design constraint's reading: a crossing with |L| > 1 below the crossover
+    counts); ``nearest``: the one nearest 0 dB, as python-control's ``stability_margins`` and
+    :func:`loop_margins` report it (the reading of a loop's figures, which a near-180° phase at
+    low frequency, an integrator on each side, does not swamp). PM = 180° + ∠L where |L| crosses
+    1, the smallest in magnitude. ``inf`` where there is no crossing. L is interpolated linearly
+    between grid points at each crossing.
     """
     loop = np.atleast_2d(loop)
     p, f = loop.shape
@@ -106,7 +152,14 @@ def frequency_margins(loop: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, 
         re_x = la.real + frac * (lb.real - la.real)
         keep = re_x < 0
         with np.errstate(divide="ignore"):
-            np.minimum.at(gm, rows[keep], -20 * np.log10(-re_x[keep]))
+            db = -20 * np.log10(-re_x[keep])
+        if nearest:
+            best = np.full(p, np.inf)
+            np.minimum.at(best, rows[keep], np.abs(db))
+            hit = np.abs(db) == best[rows[keep]]
+            gm[rows[keep][hit]] = db[hit]
+        else:
+            np.minimum.at(gm, rows[keep], db)
     mag = np.abs(loop)
     rows, cols = np.nonzero((mag[:, :-1] > 1) != (mag[:, 1:] > 1))  # gain crossings
     if rows.size:

@@ -29,6 +29,9 @@ class ConfigError(UserError, ValueError):
         self.message = message
         super().__init__(f"{key}: {message}" if key else message)
 
+    def __reduce__(self):  # (picklable: an error raised in a sweep's worker process reaches the parent whole)
+        return type(self), (self.key, self.message)
+
     def within(self, prefix: str) -> ConfigError:
         """Return the same error with ``prefix`` prepended to its key."""
         if not prefix:

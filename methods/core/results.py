@@ -77,6 +77,8 @@ class Prediction:
     step_y, step_u : ndarray or None
         The predicted response to a unit step from rest, from the step on at the data's sampling
         time, as far as the data covers it (what validate compares with the simulator's truth).
+    cost_window : (int, int) or None
+        The samples [a, b) of the record over which ``J`` and ``J0`` of ``figures`` are predicted.
     """
 
     figures: Mapping[str, float]
@@ -90,6 +92,7 @@ class Prediction:
     stable: bool | None = None
     step_y: np.ndarray | None = None
     step_u: np.ndarray | None = None
+    cost_window: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True, eq=False)

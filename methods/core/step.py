@@ -1,42 +1,59 @@
 """Step-response figures and the steady-state checks of step-like data.
 
-:func:`step_figures` is python-control's ``step_info`` (overshoot, 2 % settling time, 10–90 % rise
-time) vectorised over a population of responses; :func:`step_info` is the scalar form that calls
-python-control itself. Both take the final value as the mean of the last 2 % of the samples.
+:func:`step_figures` is the one definition of the step figures (overshoot, undershoot, 2 % settling
+time, 10–90 % rise time), python-control's ``step_info`` vectorised over a population of responses
+and measured against the loop's steady state; :func:`step_info` is its form for one response.
 
 >>> import numpy as np
 >>> t = np.arange(200) * 0.05
->>> figs = step_figures(t, 1 - np.exp(-t))
+>>> figs = step_figures(t, 1 - np.exp(-t), final=1.0)
 >>> round(float(figs["settling_time_s"][0]), 2)
 3.95
+
+A response that creeps towards its steady state has not settled when it leaves the record, however
+still its last samples look:
+
+>>> creep = 1 - 0.9 * np.exp(-t) - 0.1 * np.exp(-t / 50)
+>>> float(step_figures(t, creep, final=1.0)["settling_time_s"][0])
+inf
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["steady_state_problems", "step_figures", "step_index", "step_info", "step_segment"]
+__all__ = ["period_of", "steady_state_problems", "step_figures", "step_index", "step_info", "step_segment"]
 
 
 def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold: float = 0.02,
-                 tail: int | None = None, rise: bool = True, final: float | None = None) -> dict[str, np.ndarray]:
-    """Overshoot (%), settling time (2 %) and rise time (10–90 %) of each row of ``y``.
+                 tail: int | None = None, rise: bool = True, final: float | np.ndarray | None = None
+                 ) -> dict[str, np.ndarray]:
+    """Overshoot and undershoot (%), settling time (2 %) and rise time (10–90 %) of each row of ``y``,
+    measured against the steady state ``final``.
 
-    The definitions are python-control's ``step_info`` with the final value taken as the mean of
-    the last ``tail`` samples (default 2 % of them, at least 3), as :func:`step_info` does, or
-    ``final`` where it is known (a loop with integral action follows a step exactly).
-    ``rise=False`` skips the rise time (NaN), which an optimiser does not need.
+    The definitions are python-control's ``step_info`` (and MATLAB's ``stepinfo``): the steady state
+    is the loop's own (:func:`~methods.core.analysis.closed_loop_dc_gain` times the step: the step
+    itself for a loop with integral action), given as ``final``, one number or one per row; the
+    settling time is the first time after which the response stays within ``threshold`` of it. A
+    response still outside the band at its last sample has not settled within the horizon: its
+    settling time is ``inf`` ("longer than the horizon"), never the time of its last sample; one that
+    never reaches 90 % of the steady state has an infinite rise time. ``final=None`` takes the mean
+    of the last ``tail`` samples (default 2 %, at least 3): only where the steady state cannot be
+    known (a nonlinear plant without integral action), and said so by the caller. ``rise=False``
+    skips the rise time (NaN), which an optimiser does not need.
     """
     y = np.atleast_2d(y)
     if baseline:
         y = y - baseline
     p, n = y.shape
     tail = tail or max(3, n // 50)
-    levels = y[:, -tail:].mean(axis=1) if final is None else np.full(p, float(final))
+    levels = y[:, -tail:].mean(axis=1) if final is None else np.broadcast_to(np.asarray(final, dtype=float), (p,))
     with np.errstate(all="ignore"):
-        peak = np.where(levels >= 0, y.max(axis=1), -y.min(axis=1))  # max of sign(levels)·y
+        high, low = y.max(axis=1), y.min(axis=1)
+        peak, trough = np.where(levels >= 0, high, -low), np.where(levels >= 0, low, -high)  # of sign(final)·y
         size = np.abs(levels)
-        overshoot = np.where(np.abs(peak) > size, 100 * (np.abs(peak) - size) / size, 0.0)
+        overshoot = np.where(peak > size, 100 * (peak - size) / size, 0.0)
+        undershoot = np.where(trough < 0, -100 * trough / size, 0.0)
         dev = np.divide(y, levels[:, None])
         dev -= 1
         outside = np.abs(dev, out=dev) >= threshold
@@ -46,32 +63,31 @@ def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold:
     settling = np.where(settled < n, t[np.minimum(settled, n - 1)], np.inf)
     if rise:
         sgn = np.sign(levels)[:, None]
-        lo = np.argmax(sgn * (y - 0.1 * levels[:, None]) >= 0, axis=1)
-        hi = np.argmax(sgn * (y - 0.9 * levels[:, None]) >= 0, axis=1)
-        rise_time = t[hi] - t[lo]
+        lo_hit, hi_hit = sgn * (y - 0.1 * levels[:, None]) >= 0, sgn * (y - 0.9 * levels[:, None]) >= 0
+        lo, hi = np.argmax(lo_hit, axis=1), np.argmax(hi_hit, axis=1)
+        rise_time = np.where(hi_hit.any(axis=1), t[hi] - t[lo], np.inf)
     else:
         rise_time = np.full(p, np.nan)
     bad = ~np.isfinite(levels) | (levels == 0)
-    return {"overshoot_pct": np.where(bad, np.inf, overshoot), "settling_time_s": np.where(bad, np.inf, settling),
-            "rise_time_s": np.where(bad, np.inf, rise_time), "final": levels}
+    return {"overshoot_pct": np.where(bad, np.inf, overshoot), "undershoot_pct": np.where(bad, np.inf, undershoot),
+            "settling_time_s": np.where(bad, np.inf, settling), "rise_time_s": np.where(bad, np.inf, rise_time),
+            "final": np.array(levels)}
 
 
-def step_info(t: np.ndarray, y: np.ndarray, start: float, baseline: float = 0.0) -> dict[str, float]:
-    """Overshoot, 2 % settling and 10–90 % rise time (python-control) of a step at ``start``."""
-    import control
-
+def step_info(t: np.ndarray, y: np.ndarray, start: float, baseline: float = 0.0,
+              final: float | None = None) -> dict[str, float]:
+    """The figures of :func:`step_figures` of one response to a step at ``start`` (relative to
+    ``baseline``, against the steady state ``final`` relative to it); a figure that is not defined
+    (a settling or rise longer than the horizon) is left out."""
     k0 = int(np.searchsorted(t, start - 1e-12))
     tt = t[k0:] - t[k0]
     yy = y[k0:] - baseline
     if tt.size < 3 or not np.all(np.isfinite(yy)):
         return {}
-    tail = max(3, tt.size // 50)
-    final = float(np.mean(yy[-tail:]))
-    if abs(final) < 1e-12:
+    figs = step_figures(tt, yy, final=final)
+    if not np.isfinite(figs["final"][0]) or abs(figs["final"][0]) < 1e-12:
         return {}
-    info = control.step_info(yy, timepts=tt, final_output=final)
-    out = {"overshoot_pct": float(info["Overshoot"]), "settling_time_s": float(info["SettlingTime"]),
-           "rise_time_s": float(info["RiseTime"])}
+    out = {k: float(figs[k][0]) for k in ("overshoot_pct", "undershoot_pct", "settling_time_s", "rise_time_s")}
     return {k: v for k, v in out.items() if np.isfinite(v)}
 
 
@@ -141,3 +157,26 @@ def step_segment(r: np.ndarray, y: np.ndarray, ts: float, src: str = "data") -> 
                             f"r has {len(starts)} steps)")
     return 0, starts[1], (f"no step of r is at rest before and steady after (r has {len(starts)} steps): V-Tiger used "
                           f"the first, to t = {starts[1] * ts:g} s, where r changes again")
+
+
+def period_of(r: np.ndarray, minimum: int = 8) -> int | None:
+    """The period (samples) of a reference that repeats at least twice in the record, or None.
+
+    The smallest p with r[k + p] = r[k] for every k: the squared differences D(p) = Σ (r[k + p] − r[k])²
+    for all p at once from cumulative sums and one FFT autocorrelation (O(n log n)).
+    """
+    r = np.asarray(r, dtype=float)
+    n = r.size
+    if n < 2 * minimum or float(np.ptp(r)) == 0:
+        return None
+    scale = max(1.0, float(np.abs(r).max()))
+    sq = np.concatenate([[0.0], np.cumsum(r ** 2)])
+    f = np.fft.rfft(r, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f), 2 * n)[:n]  # Σ_k r[k] r[k + p]
+    p = np.arange(n)
+    d = (sq[n] - sq[p]) + sq[n - p] - 2 * acf  # Σ r[k+p]² + Σ r[k]² − 2 Σ r[k] r[k+p], k < n − p
+    ok = np.flatnonzero(d[minimum: n // 2 + 1] <= (1e-6 * scale) ** 2 * n) + minimum
+    for q in ok:  # (confirmed exactly: the FFT's rounding is ~1e-12 of the signal's energy)
+        if np.allclose(r[q:], r[:-q], rtol=0, atol=1e-9 * scale):
+            return int(q)
+    return None

@@ -26,16 +26,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from methods.core import checks
+from methods.core.analysis import has_integrator
 from methods.core.errors import ConfigError
 from methods.core.experiment import Experiment
 from methods.core.results import Prediction, TuningResult
-from methods.core.step import step_index, step_segment
-from methods.predict.common import integrates, settling_band, step_figures_of
+from methods.core.step import period_of, step_index, step_segment
+from methods.predict.common import settling_band, step_figures_of
 
 if TYPE_CHECKING:
     from methods.vtiger.virtual_model import StepOptions
 
-__all__ = ["PREDICTORS", "choose_predictor", "predict_loop"]
+__all__ = ["PREDICTORS", "candidates", "choose_predictor", "combine", "predict_loop"]
 
 log = logging.getLogger(__name__)
 
@@ -44,14 +45,14 @@ PREDICTORS = ("auto", "virtual", "periodic", "spectral", "parametric", "none")
 #: The least half-width of a band: the resolution below which a difference is not claimed (settling
 #: and rise times: two samples).
 FLOORS = {"overshoot_pct": 0.25, "gain_margin_db": 0.1, "phase_margin_deg": 0.5}
+#: Figures that cannot be negative (their bands stop at 0).
+NONNEGATIVE = ("overshoot_pct", "settling_time_s", "rise_time_s", "u_peak", "J")
 #: A step segment shorter than this share of the record (a PRBS bit, say) is no step experiment.
 MIN_SEGMENT = 0.25
 
 
 def choose_predictor(data: Experiment) -> str:
     """The predictor that suits ``data``'s reference: periodic, virtual (a step) or parametric."""
-    from methods.predict.periodic import period_of
-
     r = np.asarray(data.r, dtype=float)
     if period_of(r) is not None and data.n // period_of(r) >= 2:
         return "periodic"
@@ -62,8 +63,16 @@ def choose_predictor(data: Experiment) -> str:
     return "parametric"
 
 
+def candidates(data: Experiment) -> tuple[str, ...]:
+    """The predictors ``auto`` combines for ``data``, the one its reference suits first
+    (:func:`choose_predictor`), then the output-error model, which reads any data."""
+    first = choose_predictor(data)
+    return (first,) if first == "parametric" else (first, "parametric")
+
+
 def predict_loop(data: Experiment, result: TuningResult, predictor: str = "auto", seed: Any = None,
-                 theta0: np.ndarray | None = None, step: StepOptions | None = None) -> Prediction | None:
+                 theta0: np.ndarray | None = None, step: StepOptions | None = None,
+                 target: np.ndarray | None = None) -> Prediction | None:
     """The tuned loop of ``result`` predicted from ``data`` (the data the method saw).
 
     Parameters
@@ -74,13 +83,17 @@ def predict_loop(data: Experiment, result: TuningResult, predictor: str = "auto"
         Its tuned controller is predicted (a 2-DOF loop: its feedback part; a dead-zone compensator
         is left out, with a note).
     predictor : str
-        One of :data:`PREDICTORS`; ``auto`` picks by the reference (see the module doc).
+        One of :data:`PREDICTORS`; ``auto`` combines the predictors that can read the data, figure
+        by figure (:func:`combine`).
     seed : int or SeedSequence, optional
         The stream of the band's random draws (the pipeline's ``predict`` consumer).
     theta0 : ndarray, optional
-        The controller that took closed-loop data (noise replicas pass through it).
+        The controller that took closed-loop data (noise replicas pass through it, and J0 is
+        predicted for it).
     step : StepOptions, optional
         How the virtual response reads step data (a V-Tiger run's own options; the defaults else).
+    target : ndarray, optional
+        M r over the record on the data's scale: the predicted J (and J0) are against it.
 
     Returns
     -------
@@ -91,24 +104,155 @@ def predict_loop(data: Experiment, result: TuningResult, predictor: str = "auto"
     checks.choice(predictor, "validate.predictor", PREDICTORS)
     if predictor == "none":
         return None
-    kind = choose_predictor(data) if predictor == "auto" else predictor
-    try:
-        pred = _run(kind, data, result, seed, theta0, step)
-        why = "" if pred is not None else "the data cannot tell (too short, or no excitation)"
-    except Exception as err:  # noqa: BLE001 - a prediction is an extra; say why it is missing
-        pred, why = None, str(err)
-    if pred is None:
-        log.warning("no %s prediction from the data: %s", kind, why)
-        return Prediction(figures={}, notes=(f"no {kind} prediction of the tuned loop from the data: {why}",))
-    pred = _judged(pred, data.ts, integrates(result.controller.tf(result.controller_theta)))
-    notes = list(pred.notes)
-    if kind in ("spectral", "parametric") and predictor == "auto":
-        notes.append(_disagreement(data, result, seed, theta0, pred, kind))
+    kinds = candidates(data) if predictor == "auto" else (predictor,)
+    integrating = has_integrator(result.controller.tf(result.controller_theta))
+    found: dict[str, Prediction] = {}
+    missing: list[str] = []
+    seeds = _streams(seed, len(kinds) + 1) if predictor == "auto" else [seed]
+    for kind, stream in zip(kinds, seeds[:len(kinds)], strict=True):
+        try:
+            pred = _run(kind, data, result, stream, theta0, step, target)
+            why = "" if pred is not None else "the data cannot tell (too short, or no excitation)"
+        except Exception as err:  # noqa: BLE001 - a prediction is an extra; say why it is missing
+            pred, why = None, str(err)
+        if pred is None:
+            missing.append(f"no {kind} prediction of the tuned loop from the data: {why}")
+            continue
+        found[kind] = _judged(pred, data.ts, integrating)
+    if not found:
+        for note in missing:
+            log.warning("%s", note)
+        return Prediction(figures={}, notes=tuple(missing))
+    if len(found) > 1 and "virtual" in found and any(n.startswith("the step data:") for n in found["virtual"].notes):
+        # the virtual response is exact only for step data that is steady at its ends (A6)
+        found.pop("virtual")
+        missing.append("virtual: left out, its step data is not at rest before the step or not steady at its end "
+                       "(assumption A6), so its response is not exact")
+    pred = combine(found, kinds) if len(found) > 1 else next(iter(found.values()))
+    notes = list(pred.notes) + missing
+    if kinds == ("parametric",) and predictor == "auto":
+        notes.append(_disagreement(data, result, seeds[-1], theta0, pred, "parametric"))
     if result.loop.compensator is not None:
         notes.append("the dead-zone compensator is left out: the prediction is of the linear controller")
     if result.loop.reference is not None:
         notes.append("2-DOF loop: the prediction is of the feedback controller's loop (r enters as in 1-DOF)")
-    return replace(pred, notes=tuple(n for n in notes if n))
+    return _unstable_without_figures(replace(pred, notes=tuple(n for n in notes if n)))
+
+
+def _streams(seed: Any, n: int) -> list[Any]:
+    """``n`` independent streams from ``seed`` (an int, a SeedSequence or None: unseeded)."""
+    if seed is None:
+        return [None] * n
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return list(ss.spawn(n))
+
+
+def agree(key: str, a: float, b: float, band_a: tuple[float, float], band_b: tuple[float, float]) -> bool:
+    """Two predictions of one figure agree when their bands overlap or they differ by less than the
+    tolerance a user would still call right (:data:`methods.predict.common.TOLERANCES`)."""
+    from methods.predict.common import tolerance
+
+    return abs(a - b) <= tolerance(key, max(abs(a), abs(b))) or (band_a[0] <= band_b[1] and band_b[0] <= band_a[1])
+
+
+def combine(found: dict[str, Prediction], order: tuple[str, ...]) -> Prediction:
+    """One prediction from several, figure by figure.
+
+    For each figure the predictors that give it are compared: where they agree, the one with the
+    narrowest band gives it; where they disagree, the first in ``order`` (the one the reference
+    suits) gives the value and the band is widened to hold every predictor's band, with a note. A
+    figure is unknown only when no predictor gives it. J and J0 come from one predictor together
+    (their ratio is the verdict's). Stability is the first predictor's that can tell; a
+    disagreement is noted.
+    """
+    from methods.predict.common import FIGURES
+
+    kinds = [k for k in order if k in found]
+    figures: dict[str, float] = {}
+    bands: dict[str, tuple[float, float]] = {}
+    chosen: dict[str, str] = {}
+    far: list[str] = []
+    for key in FIGURES:
+        if key in ("J", "J0"):
+            continue
+        have = [k for k in kinds if key in found[k].figures]
+        if not have:
+            continue
+        value = {k: float(found[k].figures[key]) for k in have}
+        band = {k: found[k].bands.get(key, (value[k], value[k])) for k in have}
+        width = {k: band[k][1] - band[k][0] if key in found[k].bands else np.inf for k in have}  # (no band: unknown)
+        if all(agree(key, value[have[0]], value[k], band[have[0]], band[k]) for k in have[1:]):
+            pick = min(have, key=lambda k: (width[k], have.index(k)))
+            lo, hi = band[pick]
+        else:
+            pick = have[0]
+            lo, hi = min(b[0] for b in band.values()), max(b[1] for b in band.values())
+            far.append(f"{key} " + " vs ".join(f"{value[k]:.3g} ({k})" for k in have))
+        figures[key], chosen[key] = value[pick], pick
+        if np.isfinite(width[pick]) or len(have) > 1:
+            bands[key] = (lo, hi)
+    _costs(found, kinds, figures, bands, chosen, far)
+    unknown = tuple(dict.fromkeys(k for p in found.values() for k in p.unknown if k not in figures))
+    verdicts = [(k, found[k].stable) for k in kinds if found[k].stable is not None]
+    stable = verdicts[0][1] if verdicts else None
+    notes: list[str] = []
+    if len({v for _, v in verdicts}) > 1:
+        notes.append("the predictors disagree on stability: " + ", ".join(
+            f"{k} {'stable' if v else 'unstable'}" for k, v in verdicts) + f"; {verdicts[0][0]}'s is reported")
+    if far:
+        notes.append("the predictors disagree (the band holds both): " + "; ".join(far))
+    step_from = next((chosen[k] for k in ("overshoot_pct", "settling_time_s") if k in chosen), kinds[0])
+    by = {k: [f for f, c in chosen.items() if c == k] for k in kinds}
+    notes.insert(0, "figures from " + "; ".join(f"{k}: {', '.join(v)}" for k, v in by.items() if v))
+    for k in kinds:
+        notes.extend(f"{k}: {n}" for n in found[k].notes)
+    main, shape = found[kinds[0]], found[step_from]
+    source = " + ".join(found[k].source for k in kinds if by[k]) or main.source
+    window = found[chosen["J"]].cost_window if "J" in chosen else None
+    return replace(main, figures=figures, bands=bands, unknown=unknown, stable=stable, notes=tuple(notes),
+                   source=source, step_y=shape.step_y, step_u=shape.step_u, cost_window=window)
+
+
+def _costs(found: dict[str, Prediction], kinds: list[str], figures: dict, bands: dict, chosen: dict,
+           far: list[str]) -> None:
+    """J and J0 from the predictor whose window covers the most of the record, the narrowest band of
+    those (J of different stretches cannot be compared; their ratios J/J0 can, and a disagreement
+    is noted)."""
+    have = [k for k in kinds if "J" in found[k].figures]
+    if not have:
+        return
+    span = {k: (lambda w: 0 if w is None else w[1] - w[0])(found[k].cost_window) for k in have}
+    width = {k: (lambda b: b[1] - b[0] if b else np.inf)(found[k].bands.get("J")) for k in have}
+    pick = max(have, key=lambda k: (span[k], -width[k], -have.index(k)))  # (the longest, then the narrowest)
+    f = found[pick]
+    figures["J"], chosen["J"] = float(f.figures["J"]), pick
+    if "J" in f.bands:
+        bands["J"] = f.bands["J"]
+    if "J0" in f.figures:
+        figures["J0"] = float(f.figures["J0"])
+    ratios = {k: found[k].figures["J"] / found[k].figures["J0"] for k in have if found[k].figures.get("J0")}
+    if len(ratios) > 1 and pick in ratios and max(ratios.values()) > (1 + RATIO) * min(ratios.values()) and \
+            min(ratios.values()) < 1 <= max(ratios.values()):
+        # one predictor says better, another not: the band of J holds both (the verdict is then suspect)
+        far.append("J/J0 " + " vs ".join(f"{v:.3g} ({k})" for k, v in ratios.items()))
+        lo, hi = bands.get("J", (figures["J"], figures["J"]))
+        bands["J"] = (min(lo, figures["J0"] * min(ratios.values())), max(hi, figures["J0"] * max(ratios.values())))
+
+
+#: J/J0 ratios of two predictors that differ by more than this share, on either side of 1, disagree.
+RATIO = 0.10
+
+
+def _unstable_without_figures(pred: Prediction) -> Prediction:
+    """A loop predicted unstable has no step figures, margins or J: it is reported as unstable."""
+    from methods.predict.common import MARGINS, STEP
+
+    if pred.stable is not False:
+        return pred
+    drop = (*STEP, *MARGINS, "J")
+    return replace(pred, figures={k: v for k, v in pred.figures.items() if k not in drop},
+                   bands={k: v for k, v in pred.bands.items() if k not in drop},
+                   unknown=tuple(k for k in pred.unknown if k not in drop))
 
 
 def settled(y: np.ndarray, integrating: bool, share: float = 0.05, tol: float = 0.01) -> bool:
@@ -178,31 +322,32 @@ def _judged(pred: Prediction, ts: float, integrating: bool) -> Prediction:
             bands.pop(k, None)
         if not any(n.startswith("predicted unstable") for n in notes):
             notes.insert(0, "predicted unstable: a margin of the predicted loop is negative")
+    bands = {k: (max(lo, 0.0) if k in NONNEGATIVE else lo, hi) for k, (lo, hi) in bands.items()}
     return replace(pred, figures=figures, bands=bands, unknown=tuple(unknown), notes=tuple(notes), stable=stable)
 
 
 def _run(kind: str, data: Experiment, result: TuningResult, seed: Any, theta0: np.ndarray | None,
-         step: StepOptions | None) -> Prediction | None:
+         step: StepOptions | None, target: np.ndarray | None = None) -> Prediction | None:
     """One predictor (each imported when a run uses it)."""
     if kind == "virtual":
         from methods.predict.virtual import virtual_prediction
         from methods.vtiger.virtual_model import StepOptions
 
-        return virtual_prediction(step or StepOptions(), data, result, seed, theta0)
+        return virtual_prediction(step or StepOptions(), data, result, seed, theta0, target)
     if kind == "periodic":
-        from methods.predict.periodic import period_of, periodic_prediction
+        from methods.predict.periodic import periodic_prediction
 
         period = period_of(np.asarray(data.r, dtype=float))
         if period is None:
             raise ConfigError("validate.predictor", "periodic: the reference does not repeat within the record")
-        return periodic_prediction(data, result, period, seed, theta0)
+        return periodic_prediction(data, result, period, seed, theta0, target)
     if kind == "spectral":
         from methods.predict.spectral import spectral_prediction
 
         return spectral_prediction(data, result, seed)
     from methods.predict.parametric import parametric_prediction
 
-    return parametric_prediction(data, result, seed)
+    return parametric_prediction(data, result, seed, target, theta0)
 
 
 #: Figures compared between the two arbitrary-data predictors.

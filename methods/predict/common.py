@@ -7,21 +7,67 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from methods.core.analysis import characteristic_polynomial, closed_loop_poles, frequency_margins
+from methods.core.analysis import characteristic_polynomial, closed_loop_dc_gain, closed_loop_poles, frequency_margins
 from methods.core.step import step_figures
 from methods.core.transfer import DiscreteTF
 
 #: The figures a prediction gives, when it can.
 FIGURES = ("overshoot_pct", "settling_time_s", "rise_time_s", "u_peak", "gain_margin_db", "phase_margin_deg",
-           "phase_crossover_rad_s", "gain_crossover_rad_s")
+           "phase_crossover_rad_s", "gain_crossover_rad_s", "J", "J0")
+#: The error a user would still call right: overshoot 3 points, GM 1 dB, PM 5 degrees; a share
+#: (10 %) of the value for every other figure (settling and rise times, crossovers, the peak input, J).
+TOLERANCES = {"overshoot_pct": 3.0, "gain_margin_db": 1.0, "phase_margin_deg": 5.0}
+RELATIVE = 0.10
+
+
+def tolerance(key: str, value: float) -> float:
+    """The tolerance of a figure about ``value`` (:data:`TOLERANCES`)."""
+    return TOLERANCES.get(key, RELATIVE * abs(value))
+
+
+#: The figures of a loop's step response, which an unstable loop does not have.
+STEP = ("overshoot_pct", "settling_time_s", "rise_time_s", "u_peak")
+#: The figures of the loop's frequency response, which an unstable loop's margins are not.
+MARGINS = ("gain_margin_db", "phase_margin_deg", "phase_crossover_rad_s", "gain_crossover_rad_s")
+
+
+def window_cost(y: np.ndarray | None, target: np.ndarray | None, start: int = 0) -> float | None:
+    """J = Σ (y − target)² over the samples of the record that ``y`` covers from ``start`` on (the
+    tracking criterion of the run's reference model on the record's own reference; ``target`` is
+    M r on the data's scale over the whole record). None without a target or a finite y."""
+    if y is None or target is None:
+        return None
+    n = min(np.size(y), np.size(target) - start)
+    if n <= 0:
+        return None
+    e = np.asarray(y, dtype=float)[:n] - np.asarray(target, dtype=float)[start:start + n]
+    return float(e @ e) if np.all(np.isfinite(e)) else None
+
+
+def closed_loop_output(g: DiscreteTF, k: DiscreteTF, r: np.ndarray, warm: bool) -> np.ndarray:
+    """The output of the loop of plant ``g`` and controller ``k`` for the reference ``r``: from rest,
+    or (``warm``) from the steady state the loop holds at r[0] (as after a warm-up)."""
+    t = DiscreteTF(np.convolve(g.b, k.b), characteristic_polynomial(g, k), g.ts)
+    if not warm:
+        return t.filter(r)
+    lead = np.full(r.size, r[0])
+    return t.filter(np.concatenate([lead, r]))[r.size:]
+
+
+def starts_warm(r: np.ndarray, y: np.ndarray) -> bool:
+    """Whether a record begins with the loop already at its level for r[0] (a warm-up before the
+    record) rather than at rest: y(0) is nearer r(0) than 0."""
+    r0, y0 = float(r[0]), float(np.mean(y[: max(1, min(5, y.size))]))
+    return r0 != 0 and abs(y0 - r0) < abs(y0)
 
 
 def step_figures_of(t: np.ndarray, y: np.ndarray, u: np.ndarray | None, size: float,
                     final: float | None = None) -> dict[str, float]:
-    """Overshoot, settling and rise time of a step response ``y`` (from its rest at 0, ``final``
-    its known final value) and the peak input per unit step."""
+    """Overshoot, undershoot, settling and rise time of a step response ``y`` (from its rest at 0,
+    against its steady state ``final``; None: its last samples, where the steady state is unknown)
+    and the peak input per unit step."""
     figs = step_figures(t, y[None, :], final=final)
-    out = {k: float(figs[k][0]) for k in ("overshoot_pct", "settling_time_s", "rise_time_s")}
+    out = {k: float(figs[k][0]) for k in ("overshoot_pct", "undershoot_pct", "settling_time_s", "rise_time_s")}
     if u is not None and size:
         out["u_peak"] = float(np.max(np.abs(u)) / abs(size))
     return {k: v for k, v in out.items() if np.isfinite(v)}
@@ -61,11 +107,6 @@ def margins_of(g: np.ndarray, omega: np.ndarray, known: np.ndarray, k: DiscreteT
     return out, unknown, spread
 
 
-def integrates(k: DiscreteTF) -> bool:
-    """Whether a controller has integral action (a pole at z = 1): its loop follows a step exactly."""
-    return bool(k.a.size > 1 and np.any(np.abs(np.roots(k.a) - 1) < 1e-9))
-
-
 def low_frequency_sign(g: np.ndarray, omega: np.ndarray, k: DiscreteTF) -> float:
     """The sign of the loop gain below the frequencies the data knows, integrators taken out.
 
@@ -88,7 +129,7 @@ def low_frequency_sign(g: np.ndarray, omega: np.ndarray, k: DiscreteTF) -> float
 
 def _margins(ld: np.ndarray, wd: np.ndarray) -> tuple[dict[str, float], list[str]]:
     out: dict[str, float] = {}
-    gm, pm = frequency_margins(ld[None, :], wd)
+    gm, pm = frequency_margins(ld[None, :], wd, nearest=True)  # (read as the truth's: python-control's)
     unknown: list[str] = []
     m = np.abs(ld)
     if np.isfinite(pm[0]):
@@ -101,8 +142,9 @@ def _margins(ld: np.ndarray, wd: np.ndarray) -> tuple[dict[str, float], list[str
     if np.isfinite(gm[0]):
         out["gain_margin_db"] = float(gm[0])
         k = np.flatnonzero(((ld.imag[:-1] > 0) != (ld.imag[1:] > 0)) & (ld.real[:-1] < 0))
-        if k.size:
-            out["phase_crossover_rad_s"] = float(_crossing(wd, ld.imag, int(k[0])))
+        if k.size:  # (the crossing the margin is read at)
+            db = -20 * np.log10(np.abs(ld[k]))
+            out["phase_crossover_rad_s"] = float(_crossing(wd, ld.imag, int(k[np.argmin(np.abs(db - gm[0]))])))
     elif ph[-1] > -np.pi or ph[0] < -np.pi:
         unknown.append("gain_margin_db")  # the phase may cross -180 deg where the data is silent
     return out, unknown
@@ -143,7 +185,7 @@ def model_figures(g: DiscreteTF, k: DiscreteTF, n: int) -> tuple[dict[str, float
     y = DiscreteTF(np.convolve(g.b, k.b), char, g.ts).filter(ones)
     u = DiscreteTF(np.convolve(g.a, k.b), char, g.ts).filter(ones)
     t = np.arange(n) * g.ts
-    figs = step_figures_of(t, y, u, 1.0) if np.all(np.isfinite(y)) else {}
+    figs = step_figures_of(t, y, u, 1.0, final=closed_loop_dc_gain(g, k)) if np.all(np.isfinite(y)) else {}
     nyquist = np.pi / g.ts
     w = np.logspace(np.log10(nyquist) - 5, np.log10(nyquist * 0.9999), 2000)
     with np.errstate(all="ignore"):

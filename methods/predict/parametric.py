@@ -4,13 +4,14 @@ The plant model is y = q^{-d} B(q⁻¹)/F(q⁻¹) u + e with deg B = deg F − 1
 model: the noise enters at the output, unfiltered, as a sensor's does). The fit minimises the
 simulation error Σ e² (prediction error method for OE), started from the Steiglitz–McBride
 estimate and refined by Gauss–Newton (scipy ``least_squares``). The order n and the delay d are
-chosen by the simulation error on held-out data: every candidate (the delay of an FIR fit ± 1)
-is fitted on the first ``1 − HOLDOUT`` of the record by Steiglitz–McBride and simulated over the
-whole, its error counted on the rest; the
-smallest n within 5 % of the best wins (parsimony), then the model is refitted on the whole
-record. The band draws parameters from their covariance σ² (JᵀJ)⁻¹. On closed-loop data u is
-correlated with the noise through the feedback, which biases a direct fit in proportion to the
-noise-to-signal power: small for a well-excited loop, and the band cannot show it.
+chosen by the simulation error on held-out data: every candidate (the delays of a scan, see
+:func:`fit_oe`, and of an FIR fit) is fitted on the first ``1 − HOLDOUT`` of the record by
+Steiglitz–McBride and simulated over the whole, its error counted on the rest; the smallest n
+within 5 % of the best wins (parsimony), then the model is refitted on the whole record, and the
+delays the data cannot tell from the chosen one are reported. The band draws parameters from their
+covariance σ² (JᵀJ)⁻¹. On closed-loop data u is correlated with the noise through the feedback,
+which biases a direct fit in proportion to the noise-to-signal power: small for a well-excited
+loop, and the band cannot show it.
 
 The model serves only to check a tuned controller; the tuning methods stay model-free.
 """
@@ -27,7 +28,7 @@ from methods.core.errors import DataError
 from methods.core.experiment import Experiment
 from methods.core.results import Prediction, TuningResult
 from methods.core.transfer import DiscreteTF
-from methods.predict.common import bands_from, model_figures
+from methods.predict.common import bands_from, closed_loop_output, model_figures, starts_warm, window_cost
 
 #: Model orders tried, and the share of the record held out to choose among them.
 ORDERS = (1, 2, 3, 4)
@@ -36,8 +37,13 @@ HOLDOUT = 0.3
 DRAWS = 16
 #: The least held-out fit (%) of a model that may predict anything.
 MIN_FIT = 30.0
-#: A structure whose held-out error is within this factor of the best one's is a rival.
+#: A loop that has not settled within the record: the model's step response runs this many times
+#: the record (the model, not the record, bounds what it can tell).
+HORIZON = 5
+#: A structure whose held-out error is within this factor of the best one's is a rival (the best
+#: ``MAX_RIVALS`` of them widen the band).
 RIVAL = 2.0
+MAX_RIVALS = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,10 +60,14 @@ class OEModel:
     sigma : float
         Std of the simulation error.
     fit_pct : float
-        100 (1 − ‖e‖/‖y − ȳ‖) on the held-out part, when the order was chosen.
+        100 (1 − ‖e‖/‖y − ȳ‖) on the held-out part (‖y − ȳ‖ from the whole record's variance), when
+        the order was chosen.
     rivals : tuple of DiscreteTF
         The other structures (order, delay) that fitted the held-out data almost as well
         (``RIVAL``): their spread is the model-structure uncertainty.
+    rival_delays : tuple of int
+        Other delays (samples) whose held-out error lies within its noise of this model's: the
+        data cannot tell them apart from ``delay``.
     """
 
     b: np.ndarray
@@ -68,6 +78,7 @@ class OEModel:
     sigma: float
     fit_pct: float = float("nan")
     rivals: tuple[DiscreteTF, ...] = ()
+    rival_delays: tuple[int, ...] = ()
 
     @property
     def order(self) -> int:
@@ -88,13 +99,13 @@ def _simulate(theta: np.ndarray, n: int, d: int, u: np.ndarray) -> np.ndarray:
     return signal.lfilter(np.concatenate([np.zeros(d), b]), f, u)
 
 
-def _start(u: np.ndarray, y: np.ndarray, n: int, d: int) -> np.ndarray:
+def _start(u: np.ndarray, y: np.ndarray, n: int, d: int, iterations: int = 8) -> np.ndarray:
     """Steiglitz–McBride: ARX least squares on data filtered by 1/F of the previous fit."""
     ud = np.concatenate([np.zeros(d), u[: u.size - d]])
     f = np.array([1.0])
     rows = np.arange(n, u.size)
     theta = np.zeros(2 * n)
-    for _ in range(8):
+    for _ in range(iterations):
         uf, yf = signal.lfilter([1.0], f, ud), signal.lfilter([1.0], f, y)
         phi = np.column_stack([uf[rows - i] for i in range(n)] + [-yf[rows - i] for i in range(1, n + 1)])
         theta = np.linalg.lstsq(phi, yf[rows], rcond=None)[0]
@@ -134,40 +145,78 @@ def _delay_estimate(u: np.ndarray, y: np.ndarray, max_lag: int) -> int:
 
 
 def fit_oe(u: np.ndarray, y: np.ndarray, ts: float, key: str = "data") -> OEModel:
-    """The OE model of order and delay chosen on held-out data (see the module doc)."""
+    """The OE model of order and delay chosen on held-out data (see the module doc).
+
+    The delay is searched, not only taken from the FIR estimate: a second-order model's held-out
+    error (three Steiglitz–McBride iterations) over a grid of delays up to a tenth of the fitting
+    part (at most 200 samples) and the FIR estimate ± 1, refined twice about the best; the orders
+    are then tried at the best delay ± 1 and the FIR estimate. Delays whose model of the chosen
+    order has a held-out error within the error's own noise (a relative 2 √(2/N) over N held-out
+    samples) of the chosen one's are reported as ``rival_delays``.
+    """
     u, y = np.asarray(u, float), np.asarray(y, float)
     if u.size < 100:
         raise DataError(key, f"{u.size} samples are too few for an output-error model")
     if np.std(u) == 0:
         raise DataError(key, "the input u is constant: data is not persistently exciting")
     cut = int((1 - HOLDOUT) * u.size)
-    d0 = _delay_estimate(u[:cut], y[:cut], int(min(200, cut // 10)))
-    scale = float(np.sum((y[cut:] - y[cut:].mean()) ** 2)) or 1.0
-    scores, fits = {}, {}
+    max_lag = int(min(200, cut // 10))
+    d0 = _delay_estimate(u[:cut], y[:cut], max_lag)
+    # the held-out error relative to the record's own variation (a step record's held-out end is
+    # steady: its own variance would be the noise's, and a model that predicts it looks poor)
+    scale = float(np.var(y) * (u.size - cut)) or 1.0
+    scores: dict[tuple[int, int], float] = {}
+    fits: dict[tuple[int, int], np.ndarray] = {}
+    quick: dict[int, float] = {}
+
+    def held_out(n: int, d: int, iterations: int) -> tuple[float, np.ndarray | None]:
+        try:  # (candidates are scored on the Steiglitz-McBride estimate; the chosen one is refined)
+            th = _start(u[:cut], y[:cut], n, d, iterations)
+        except (np.linalg.LinAlgError, ValueError):
+            return np.inf, None
+        f = np.concatenate([[1.0], th[n:]])
+        if np.max(np.abs(np.roots(f)), initial=0) >= 1:
+            return np.inf, None  # an unstable model of a stable experiment's plant
+        e = y[cut:] - _simulate(th, n, d, u)[cut:]
+        return float(e @ e) / scale, th
+
+    def score(n: int, d: int) -> float:
+        if (n, d) not in scores:
+            scores[(n, d)], th = held_out(n, d, 8)
+            if th is not None:
+                fits[(n, d)] = th
+        return scores[(n, d)]
+
+    def scan(d: int) -> float:  # (the delay search: a second-order model, three iterations)
+        if d not in quick:
+            quick[d] = held_out(2, d, 3)[0]
+        return quick[d]
+
+    step = max(1, max_lag // 10)
+    best_d = min(sorted({*range(0, max_lag + 1, step), max(0, d0 - 1), d0, d0 + 1}), key=scan)
+    for width, stride in ((step, max(1, step // 4)), (max(1, step // 4), 1)):  # (coarse to fine)
+        best_d = min(range(max(0, best_d - width), best_d + width + 1, stride), key=scan)
     for n in ORDERS:
-        for d in sorted({max(0, d0 - 1), d0, d0 + 1}):
-            try:  # (candidates are scored on the Steiglitz-McBride estimate; the chosen one is refined)
-                th = _start(u[:cut], y[:cut], n, d)
-            except (np.linalg.LinAlgError, ValueError):
-                continue
-            f = np.concatenate([[1.0], th[n:]])
-            if np.max(np.abs(np.roots(f)), initial=0) >= 1:
-                continue  # an unstable model of a stable experiment's plant
-            e = y[cut:] - _simulate(th, n, d, u)[cut:]
-            scores[(n, d)] = float(e @ e) / scale
-            fits[(n, d)] = th
-    if not scores:
+        for d in sorted({max(0, best_d - 1), best_d, best_d + 1, d0}):
+            score(n, d)
+    finite = {k: v for k, v in scores.items() if np.isfinite(v)}
+    if not finite:
         raise DataError(key, "no stable output-error model fits the data")
-    best = min(scores.values())
-    n, d = min((k for k, v in scores.items() if v <= 1.05 * best + 1e-12), key=lambda k: (k[0], scores[k]))
+    best = min(finite.values())
+    n, d = min((k for k, v in finite.items() if v <= 1.05 * best + 1e-12), key=lambda k: (k[0], finite[k]))
     theta, jac = _fit(u, y, n, d)
     e = y - _simulate(theta, n, d, u)
     sigma2 = float(e @ e) / max(1, u.size - theta.size)
     cov = sigma2 * np.linalg.pinv(jac.T @ jac)
-    rivals = tuple(_model(fits[k], k[0], k[1], ts) for k, v in scores.items()
-                   if k != (n, d) and v <= RIVAL * best + 1e-12)
+    vals, vecs = np.linalg.eigh((cov + cov.T) / 2)  # (symmetric and positive semidefinite, to draw from)
+    cov = (vecs * np.clip(vals, 0.0, None)) @ vecs.T
+    noise = 2 * np.sqrt(2 / max(1, u.size - cut))
+    same = {dd for (nn, dd), v in finite.items() if nn == n and v <= (1 + noise) * finite[(n, d)] + 1e-12}
+    near = sorted((v, k) for k, v in finite.items() if k != (n, d) and v <= RIVAL * best + 1e-12)
+    rivals = tuple(_model(fits[k], k[0], k[1], ts) for _, k in near[:MAX_RIVALS])
     return OEModel(b=theta[:n], f=np.concatenate([[1.0], theta[n:]]), delay=d, ts=ts, cov=cov,
-                   sigma=float(np.sqrt(sigma2)), fit_pct=float(100 * (1 - np.sqrt(scores[(n, d)]))), rivals=rivals)
+                   sigma=float(np.sqrt(sigma2)), fit_pct=float(100 * (1 - np.sqrt(finite[(n, d)]))), rivals=rivals,
+                   rival_delays=tuple(sorted(same - {d})))
 
 
 def _model(theta: np.ndarray, n: int, d: int, ts: float) -> DiscreteTF:
@@ -181,8 +230,13 @@ def excited_band(u: np.ndarray, ts: float, level: float = 1e-3) -> float:
     return float(2 * np.pi * f[ok[-1]]) if ok.size else 0.0
 
 
-def parametric_prediction(data: Experiment, result: TuningResult, seed: Any = None) -> Prediction:
-    """The tuned loop on the OE model of the plant fitted to ``data`` (see the module doc)."""
+def parametric_prediction(data: Experiment, result: TuningResult, seed: Any = None, target: np.ndarray | None = None,
+                          theta0: np.ndarray | None = None) -> Prediction:
+    """The tuned loop on the OE model of the plant fitted to ``data`` (see the module doc).
+
+    ``target`` (M r on the data's scale) adds the predicted J of the tuned loop on the record's own
+    reference, and with the initial controller ``theta0`` of closed-loop data J0's prediction on
+    the same model."""
     u, y = data.average()
     model = fit_oe(u, y, data.ts, data.meta.get("source", "data"))
     if not model.fit_pct >= MIN_FIT:
@@ -191,21 +245,36 @@ def parametric_prediction(data: Experiment, result: TuningResult, seed: Any = No
                                                          "determine the plant")
     k = result.controller.tf(result.controller_theta)
     n = data.n
-    point, yv, uv = model_figures(model.tf(), k, n)
+    r = np.asarray(data.r, dtype=float)
+    warm = starts_warm(r, y)
+
+    def figures(g: DiscreteTF, length: int) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
+        figs, yv, uv = model_figures(g, k, length)
+        j = window_cost(closed_loop_output(g, k, r, warm), target) if figs.get("closed_loop_stable") else None
+        if j is not None:
+            figs["J"] = j
+        return figs, yv, uv
+
+    length = n
+    point, yv, uv = figures(model.tf(), length)
+    if point.get("closed_loop_stable") and "settling_time_s" not in point:  # (a loop slower than the record)
+        length = HORIZON * n
+        point, yv, uv = figures(model.tf(), length)
     rng = np.random.default_rng(seed)
     draws = rng.multivariate_normal(model.theta, model.cov, size=DRAWS, method="eigh")
-    samples = []
-    for th in draws:
-        g = model.tf(th)
-        if g.is_stable():
-            samples.append(model_figures(g, k, n)[0])
-    rivals = [model_figures(g, k, n)[0] for g in model.rivals if g.is_stable()]
+    samples = [figures(g, length)[0] for g in (model.tf(th) for th in draws) if g.is_stable()]
+    rivals = [figures(g, length)[0] for g in model.rivals if g.is_stable()]
     stable = point.pop("closed_loop_stable", 1.0)
     for s in samples + rivals:
         s.pop("closed_loop_stable", None)
+    if theta0 is not None and data.meta.get("loop") == "closed" and target is not None:
+        j0 = window_cost(closed_loop_output(model.tf(), result.controller.tf(theta0), r, warm), target)
+        if j0 is not None:
+            point["J0"] = j0
     bands = bands_from(samples, point)
     for s in rivals:  # the band holds every rival structure's figure
         bands = {key: (min(lo, s.get(key, lo)), max(hi, s.get(key, hi))) for key, (lo, hi) in bands.items()}
+    bands.pop("J0", None)
     band = excited_band(u, data.ts)
     unknown = [m for m, w in (("phase_margin_deg", "gain_crossover_rad_s"), ("gain_margin_db", "phase_crossover_rad_s"))
                if point.get(w, 0.0) > band > 0]
@@ -213,10 +282,13 @@ def parametric_prediction(data: Experiment, result: TuningResult, seed: Any = No
         point.pop(m, None)
         point.pop({"phase_margin_deg": "gain_crossover_rad_s", "gain_margin_db": "phase_crossover_rad_s"}[m], None)
     notes = [f"model: output-error, order {model.order}, delay {model.delay} samples ({model.delay * data.ts:g} s), "
-             f"held-out fit {model.fit_pct:.1f} %",
+             f"held-out fit {model.fit_pct:.1f} %" + delay_uncertainty(model),
              f"band: {len(samples)} models drawn from the parameter covariance and {len(rivals)} rival "
              "structures",
              f"the data excites the plant up to {band / (2 * np.pi):.3g} Hz"]
+    if "J" in point:
+        notes.append(f"J predicted over the whole record ({n * data.ts:g} s, from "
+                     f"{'the level at r(0)' if warm else 'rest'}), J0 on the same model")
     if stable == 0.0:
         notes.insert(0, "predicted unstable: the tuned loop on the fitted model has a pole outside the unit circle")
     if data.meta.get("loop") == "closed":
@@ -224,4 +296,12 @@ def parametric_prediction(data: Experiment, result: TuningResult, seed: Any = No
                      "signal-to-noise ratio)")
     return Prediction(figures=point, bands=bands, unknown=tuple(unknown), step_y=yv, step_u=uv,
                       source="the tuned loop on a low-order output-error model fitted to the data",
-                      notes=tuple(notes), stable=bool(stable))
+                      notes=tuple(notes), stable=bool(stable), cost_window=(0, n) if "J" in point else None)
+
+
+def delay_uncertainty(model: OEModel) -> str:
+    """"; delays 18, 19, 21 samples fit within the noise" when the data cannot tell the delay exactly."""
+    delays = sorted({model.delay, *model.rival_delays})
+    if len(delays) == 1:
+        return ""
+    return f"; delays {', '.join(str(d) for d in delays)} samples fit within the noise"

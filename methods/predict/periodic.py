@@ -16,51 +16,36 @@ from typing import Any
 
 import numpy as np
 
+from methods.core.analysis import has_integrator
 from methods.core.experiment import Experiment
 from methods.core.results import Prediction, TuningResult
+from methods.core.step import period_of
 from methods.predict.common import (
     bands_from,
-    integrates,
     low_frequency_sign,
     margins_of,
     settling_band,
     step_figures_of,
     widen,
     widened,
+    window_cost,
 )
 from methods.predict.virtual import SAMPLES, noise_level
 from methods.vtiger.virtual_loop import controller_response
+
+__all__ = ["MAX_RELATIVE_ERROR", "period_of", "periodic_prediction", "unit_step"]
 
 #: A harmonic whose estimate of G is less accurate than this (relative) counts as unknown.
 MAX_RELATIVE_ERROR = 0.1
 
 
-def period_of(r: np.ndarray, minimum: int = 8) -> int | None:
-    """The period (samples) of a reference that repeats at least twice in the record, or None.
-
-    The smallest p with r[k + p] = r[k] for every k: the squared differences D(p) = Σ (r[k + p] − r[k])²
-    for all p at once from cumulative sums and one FFT autocorrelation (O(n log n)).
-    """
-    r = np.asarray(r, dtype=float)
-    n = r.size
-    if n < 2 * minimum or float(np.ptp(r)) == 0:
-        return None
-    scale = max(1.0, float(np.abs(r).max()))
-    sq = np.concatenate([[0.0], np.cumsum(r ** 2)])
-    f = np.fft.rfft(r, 2 * n)
-    acf = np.fft.irfft(f * np.conj(f), 2 * n)[:n]  # Σ_k r[k] r[k + p]
-    p = np.arange(n)
-    d = (sq[n] - sq[p]) + sq[n - p] - 2 * acf  # Σ r[k+p]² + Σ r[k]² − 2 Σ r[k] r[k+p], k < n − p
-    ok = np.flatnonzero(d[minimum: n // 2 + 1] <= (1e-6 * scale) ** 2 * n) + minimum
-    for q in ok:  # (confirmed exactly: the FFT's rounding is ~1e-12 of the signal's energy)
-        if np.allclose(r[q:], r[:-q], rtol=0, atol=1e-9 * scale):
-            return int(q)
-    return None
-
-
 def periodic_prediction(data: Experiment, result: TuningResult, period: int, seed: Any = None,
-                        theta0: np.ndarray | None = None) -> Prediction:
-    """The periodic virtual response of ``result``'s controller (see the module doc)."""
+                        theta0: np.ndarray | None = None, target: np.ndarray | None = None) -> Prediction:
+    """The periodic virtual response of ``result``'s controller (see the module doc).
+
+    ``target`` (M r on the data's scale) adds the predicted J of the tuned loop over the periods
+    used, and with the initial controller ``theta0`` of closed-loop data J0's prediction over the
+    same periods (the initial loop's own virtual response: the data's periodic mean)."""
     u, y = data.average()
     count = data.n // period
     use = list(range(1, count)) if count > 1 else [0]  # (the first period starts from rest)
@@ -79,10 +64,18 @@ def periodic_prediction(data: Experiment, result: TuningResult, period: int, see
         rel = np.sqrt(period / len(use)) * sigma / np.abs(y_mean)
     exc = per[0][3] & (rel <= MAX_RELATIVE_ERROR)
     t = np.arange(period) * data.ts
+
+    def cost(y_period: np.ndarray) -> dict[str, float]:  # J over the periods used
+        j = window_cost(np.tile(y_period, len(use)), target, use[0] * period)
+        return {} if j is None else {"J": j}
+
     point = _figures(t, yv, uv, data.r[:period], g, kc, bins, exc)
+    point[0].update(cost(yv))
     samples, factor, how = [], 1.0, ""
     if len(per) > 1:
         samples = [_figures(t, q[0], q[1], data.r[:period], q[2], kc, bins, exc) for q in per]
+        for sample, q in zip(samples, per, strict=True):
+            sample[0].update(cost(q[0]))
         factor, how = 1 / np.sqrt(len(per)), f"the spread over {len(per)} periods, over √{len(per)}"
     else:
         if sigma > 0:
@@ -94,9 +87,15 @@ def periodic_prediction(data: Experiment, result: TuningResult, period: int, see
                 du = c0.filter(n) if c0 is not None else 0.0
                 q = _one(u[k:k + period] - du, y[k:k + period] + n, data.r[:period], num, den)
                 samples.append(_figures(t, q[0], q[1], data.r[:period], q[2], kc, bins, exc))
+                samples[-1][0].update(cost(q[0]))
             factor, how = 1 / np.sqrt(2), f"{SAMPLES} replicas of the period with the data's noise again, over √2"
     figures, unknown, spread = point
     figures["low_frequency_sign"] = low_frequency_sign(g[exc], bins[exc], kc)
+    if theta0 is not None and data.meta.get("loop") == "closed" and "J" in figures:
+        num0, den0 = controller_response(result.controller, np.asarray(theta0, dtype=float)[None, :], period)
+        y0 = np.mean([_one(u[p * period:(p + 1) * period], y[p * period:(p + 1) * period], data.r[:period],
+                           num0[0], den0)[0] for p in use], axis=0)
+        figures.update({f"{k}0": v for k, v in cost(y0).items()})
     bands = widen(bands_from([s[0] for s in samples], figures), figures, factor) if samples else \
         {k: (v, v) for k, v in figures.items()}
     step_y, step_u = unit_step(yv, uv, data.r[:period])
@@ -105,7 +104,7 @@ def periodic_prediction(data: Experiment, result: TuningResult, period: int, see
     # the previous edge's response has not quite died out at this edge: d(H) = the unit-step
     # response's distance from its final value at the half period, in the level before the edge
     # and in the response after it (twice)
-    final = 1.0 if integrates(kc) else float(step_y[-1])
+    final = 1.0 if has_integrator(kc) else float(step_y[-1])
     tail = 2 * max(float(abs(step_y[-1] - step_y[-max(2, step_y.size // 20)])), abs(final - float(step_y[-1])))
     spread = {**spread, "overshoot_pct": 100 * (drift + tail), "settling_time_s": 2 * data.ts,
               "rise_time_s": 2 * data.ts}
@@ -118,12 +117,16 @@ def periodic_prediction(data: Experiment, result: TuningResult, period: int, see
     y_out = np.roll(yv, -k_edge)
     return Prediction(figures=figures, bands=bands, unknown=tuple(unknown), step_y=step_y, step_u=step_u,
                       y=y_out[: min(period, data.n - start)], u=np.roll(uv, -k_edge)[: min(period, data.n - start)],
-                      start=start, source="the periodic virtual response of the tuned controller, period by period "
+                      start=start, cost_window=(use[0] * period, count * period) if "J" in figures else None,
+                      source="the periodic virtual response of the tuned controller, period by period "
                                           "(V-Tiger eqs 7-9 on the DFT of each steady period)",
                       notes=(f"band: {how}" if how else "band: the data is noise-free, the prediction exact",
                              "band: widened by the interpolation between harmonics, the data's remaining transient "
                              f"({100 * drift:.2g} % of the step) and the sampling",
-                             f"periods: {len(per)} of {period * data.ts:g} s used"))
+                             f"periods: {len(per)} of {period * data.ts:g} s used"
+                             + (f"; J predicted over them ({use[0] * period * data.ts:g}-"
+                                f"{count * period * data.ts:g} s of the record), J0 likewise"
+                                if "J" in figures else "")))
 
 
 def _transient(y: np.ndarray, period: int, sigma: float) -> float:

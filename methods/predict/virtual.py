@@ -18,7 +18,7 @@ import numpy as np
 
 from methods.core.experiment import Experiment
 from methods.core.results import Prediction, TuningResult
-from methods.predict.common import bands_from, low_frequency_sign, margins_of, widen, widened
+from methods.predict.common import bands_from, low_frequency_sign, margins_of, widen, widened, window_cost
 from methods.vtiger.virtual_model import StepOptions, VirtualModel
 
 #: Runs (or noise replicas) a band is estimated from.
@@ -28,18 +28,22 @@ MAX_RELATIVE_ERROR = 0.1
 
 
 def virtual_prediction(step: StepOptions, data: Experiment, result: TuningResult, seed: Any = None,
-                       theta0: np.ndarray | None = None) -> Prediction | None:
+                       theta0: np.ndarray | None = None, target: np.ndarray | None = None) -> Prediction | None:
     """The virtual response of ``result``'s controller from step data, read with ``step``'s options
-    (``steady_window_s``, ``max_frf_error``, ``hold``); raises where the data is no step data."""
+    (``steady_window_s``, ``max_frf_error``, ``hold``); raises where the data is no step data.
+
+    ``target`` (M r on the data's scale) adds the predicted J over the step's stretch of the
+    record, and with the initial controller ``theta0`` of closed-loop data J0's prediction there."""
     averaged = data.with_(u=data.average()[0], y=data.average()[1], u_runs=None, y_runs=None)
     sigma = noise_level(averaged.y)
-    point = _predict(step, averaged, result, sigma)
+    point = _predict(step, averaged, result, sigma, target,
+                     theta0 if data.meta.get("loop") == "closed" else None)
     samples, factor, how = [], 1.0, ""
     if data.u_runs is not None and data.y_runs is not None and data.u_runs.shape[0] > 1:
         runs = data.u_runs.shape[0]
         for i in np.linspace(0, runs - 1, min(SAMPLES, runs)).astype(int):
             one = data.with_(u=data.u_runs[i], y=data.y_runs[i], u_runs=None, y_runs=None)
-            samples.append(_figures(step, one, result, sigma * np.sqrt(runs)))
+            samples.append(_figures(step, one, result, sigma * np.sqrt(runs), target))
         factor, how = 1 / np.sqrt(runs), f"the spread of the predictions from {len(samples)} single runs over √{runs}"
     elif sigma > 0:
         rng = np.random.default_rng(seed)
@@ -47,20 +51,37 @@ def virtual_prediction(step: StepOptions, data: Experiment, result: TuningResult
         for _ in range(SAMPLES):
             n = sigma * rng.standard_normal(data.n)
             u = averaged.u - (c0.filter(n) if c0 is not None else 0.0)
-            samples.append(_figures(step, averaged.with_(y=averaged.y + n, u=u), result, sigma * np.sqrt(2)))
+            samples.append(_figures(step, averaged.with_(y=averaged.y + n, u=u), result, sigma * np.sqrt(2), target))
         factor, how = 1 / np.sqrt(2), f"{SAMPLES} replicas of the data with its noise ({sigma:.3g}) again, over √2"
     bands = widen(bands_from(samples, point.figures), point.figures, factor) if samples else \
         {k: (v, v) for k, v in point.figures.items()}
     bands = widened(bands, point.bands)  # (the interpolation's own uncertainty of the margins)
+    bands.pop("J0", None)
     notes = (f"band: {how}",) if how else ("band: the data is noise-free, the prediction exact",)
+    if "J" in point.figures and point.y is not None:
+        notes += ("J predicted over the step's stretch of the record from "
+                  f"{point.start * data.ts:g} s, J0 likewise",)
     return replace(point, bands=bands, notes=point.notes + notes)
 
 
-def _predict(step: StepOptions, data: Experiment, result: TuningResult, sigma: float = 0.0) -> Prediction:
-    """The virtual response; its margins read where the data knows G (as the periodic predictor does)."""
-    model = step.prepare(data, result.controller)
+def _predict(step: StepOptions, data: Experiment, result: TuningResult, sigma: float = 0.0,
+             target: np.ndarray | None = None, theta0: np.ndarray | None = None) -> Prediction:
+    """The virtual response; its margins read where the data knows G (as the periodic predictor
+    does); J (and J0 of ``theta0``) against ``target`` over the step's stretch of the record."""
+    model = step.prepare(data, result.controller, warn=False)
     ev = model.evaluate(result.controller_theta, want_u=True, precise=True)
     pred = response_prediction(model, ev)
+    costs = {}
+    seg = model.step.u00.size - model.step.pad  # (the step's stretch: beyond it the record's r moves on)
+    j = window_cost(None if pred.y is None else pred.y[:seg], target, pred.start)
+    if j is not None:
+        costs["J"] = j
+        if theta0 is not None:
+            y0 = response_prediction(model, model.evaluate(np.asarray(theta0, dtype=float), want_u=True,
+                                                           precise=True)).y
+            j0 = window_cost(None if y0 is None else y0[:seg], target, pred.start)
+            if j0 is not None:
+                costs["J0"] = j0
     vl = model.precise
     w = 2 * np.pi * vl.sel / (vl.n * data.ts)
     k = result.controller.tf(result.controller_theta)
@@ -72,15 +93,20 @@ def _predict(step: StepOptions, data: Experiment, result: TuningResult, sigma: f
     figures = {key: v for key, v in pred.figures.items() if key not in ("gain_margin_db", "phase_margin_deg")}
     figures.update(margins)
     figures["low_frequency_sign"] = low_frequency_sign(g[known], w[known], k)
-    return replace(pred, figures=figures, unknown=tuple(unknown), bands=spread)
+    figures.update(costs)
+    window = (pred.start, pred.start + min(seg, data.n - pred.start)) if costs else None
+    said = tuple(f"the step data: {w}" for w in model.step.warnings)  # (A6: the virtual response assumes it)
+    return replace(pred, figures=figures, unknown=tuple(unknown), bands=spread, cost_window=window,
+                   notes=pred.notes + said)
 
 
-def _figures(step: StepOptions, data: Experiment, result: TuningResult, sigma: float) -> dict[str, float]:
+def _figures(step: StepOptions, data: Experiment, result: TuningResult, sigma: float,
+             target: np.ndarray | None = None) -> dict[str, float]:
     quiet = logging.getLogger("methods.vtiger.virtual_model")
     level = quiet.level
     quiet.setLevel(logging.ERROR)  # (the data's warnings were said once, for the point itself)
     try:
-        return dict(_predict(step, data, result, sigma).figures)
+        return dict(_predict(step, data, result, sigma, target).figures)
     except Exception:  # noqa: BLE001 - a replica that fails counts as none
         return {}
     finally:

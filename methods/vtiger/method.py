@@ -165,8 +165,8 @@ class VTiger(OfflineMethod):
         return self.tuned(problem, solution, metrics=metrics, notes=notes,
                           prediction=response_prediction(model, best))
 
-    def predict(self, data, result, predictor="auto", seed=None, theta0=None):
+    def predict(self, data, result, predictor="auto", seed=None, theta0=None, target=None):
         """As :meth:`Method.predict`, the virtual response with this run's data options."""
         from methods.predict import predict_loop
 
-        return predict_loop(data, result, predictor, seed, theta0, step=self.step)
+        return predict_loop(data, result, predictor, seed, theta0, step=self.step, target=target)

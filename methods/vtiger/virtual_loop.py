@@ -125,6 +125,14 @@ class VirtualLoop:
         # samples at the end of the period averaged for the residual (wrap-around check); 1: the last
         self.rest_window = max(1, int(rest_window))
         levels = levels or {}
+        # The steady state a candidate's virtual step response is measured against: the step of r
+        # times the loop's DC gain G(1)K(1)/(1 + G(1)K(1)), G(1) from the steady end of the data
+        # (y₀₀/u₀₀ there: infinite for an integrating plant, whose u₀₀ returns to 0); 1 with integral action.
+        self.step_size = float(np.asarray(r00, dtype=float)[-1])
+        u_end = levels["u"][1] if "u" in levels else float(u00[-1])
+        y_end = levels["y"][1] if "y" in levels else float(y00[-1])
+        still = abs(u_end) <= 1e-6 * max(float(np.max(np.abs(u00))), 1e-300)
+        self.plant_dc = np.inf if still else y_end / u_end
         u0, y0, r = extend(u00, hold, levels.get("u")), extend(y00, hold, levels.get("y")), extend(r00, hold)
         self.n = n = u0.size
         U0, Y0, R = rfft(u0), rfft(y0), rfft(r)
@@ -174,6 +182,25 @@ class VirtualLoop:
         self.du0_ri = planes(self.den * self.U0s)
         # (with the inverse DFT's 1/n folded in)
         self.ry0_ri, self.ru0_ri = planes(self.Rs * self.Y0s / n), planes(self.Rs * self.U0s / n)
+
+    def steady(self, theta: np.ndarray) -> np.ndarray:
+        """The steady state of each candidate's virtual step response (see ``__init__``), shape (P,)."""
+        theta = np.atleast_2d(theta)
+        den = np.asarray(self.controller.denominator, dtype=float)
+        nums = self.controller.numerators(theta)
+        den1, num1 = float(np.sum(den)), nums.sum(axis=1)
+        if not np.isfinite(self.plant_dc):  # an integrating plant: the loop follows the step
+            return np.full(theta.shape[0], self.step_size)
+        with np.errstate(all="ignore"):
+            if den1 != 0:
+                k1 = num1 / den1
+            else:  # K's pole at z = 1: integral action, unless the candidate's zero cancels it (KI = 0),
+                # where K(1) is the ratio of the derivatives in z⁻¹ (L'Hôpital)
+                cancels = np.abs(num1) <= 1e-12 * np.maximum(np.sum(np.abs(nums), axis=1), 1e-300)
+                powers = np.arange(max(nums.shape[1], den.size), dtype=float)
+                k1 = np.where(cancels, (nums @ powers[: nums.shape[1]]) / float(den @ powers[: den.size]), np.inf)
+            gk = self.plant_dc * k1
+            return np.where(np.isinf(gk), self.step_size, self.step_size * gk / (1.0 + gk))
 
     #: Candidates processed together: a block's working set (eight planes of a few thousand bins
     #: and its half-period responses) stays in the CPU cache, which makes the arithmetic about
@@ -283,16 +310,17 @@ class VirtualLoop:
         return y, u
 
     def figures(self, theta: np.ndarray, t: np.ndarray, start: int) -> dict[str, np.ndarray]:
-        """Overshoot and settling time of the virtual step responses from sample ``start`` on and
-        the residual at the end of the period, block by block without keeping y (the optimiser's
-        path)."""
+        """Overshoot and settling time of the virtual step responses from sample ``start`` on (against
+        their steady states, :meth:`steady`) and the residual at the end of the period, block by
+        block without keeping y (the optimiser's path)."""
         theta = np.atleast_2d(theta)
         p = theta.shape[0]
         out = {key: np.empty(p) for key in ("overshoot_pct", "settling_time_s", "final", "last_residual")}
         out["finite"] = np.empty(p, dtype=bool)
+        steady = self.steady(theta)
         for rows, gr, gi, work in self._blocks(theta):
             half, last = self._transform(gr, gi, self.ry0_ri, work)
-            figs = step_figures(t, half[:, start: self.n_seg], rise=False)
+            figs = step_figures(t, half[:, start: self.n_seg], rise=False, final=steady[rows])
             for key in ("overshoot_pct", "settling_time_s", "final"):
                 out[key][rows] = figs[key]
             out["last_residual"][rows] = np.abs(last)

@@ -141,12 +141,14 @@ class StepOptions:
         for key, value in values.items():
             object.__setattr__(self, key, value)
 
-    def step_data(self, data: Experiment) -> StepData:
+    def step_data(self, data: Experiment, warn: bool = True) -> StepData:
         """u₀₀, y₀₀, r₀₀ relative to the rest before the step, the time from the step, and the A6 check.
 
         Eqs (2)–(3) mirror the data about the mean of its first and last values, so the first value
         must be the rest before the step. When the step is at the first sample (a simulation from
-        rest), one sample of the rest (zeros) is put in front of the data.
+        rest), one sample of the rest (zeros) is put in front of the data. ``warn``: the problems
+        are logged as warnings (V-Tiger's own data); else they are only kept in ``warnings`` (a
+        prediction of another method's loop, which says them in its notes).
         """
         src = data.meta.get("source", "data")
         n = data.n if self.length_s is None else min(data.n, int(round(self.length_s / data.ts)))
@@ -195,14 +197,15 @@ class StepOptions:
         if problems and self.require_steady_state and not (chosen and len(problems) == 1):
             raise DataError(src, problems[1 if chosen else 0])
         for p in problems:
-            log.warning("%s", p)
+            log.log(logging.WARNING if warn else logging.DEBUG, "%s", p)
         t = (np.arange(u00.size) - (pad if k_step == 0 else k_step)) * data.ts
         return StepData(u00=u00, y00=y00, r00=r00, t=t, pad=pad, k_step=k_step, rest=rest, levels=levels,
                         frf_error=frf_error, rest_window=window, warnings=tuple(problems), offset=lo)
 
-    def prepare(self, data: Experiment, controller: LinearController) -> VirtualModel:
-        """The step data of ``data`` prepared for candidates of ``controller``."""
-        step = self.step_data(data)
+    def prepare(self, data: Experiment, controller: LinearController, warn: bool = True) -> VirtualModel:
+        """The step data of ``data`` prepared for candidates of ``controller`` (``warn``: see
+        :meth:`step_data`)."""
+        step = self.step_data(data, warn)
 
         def loop(single: bool) -> VirtualLoop:
             return VirtualLoop(step.u00, step.y00, step.r00, controller, data.ts, self.hold, single=single,
@@ -259,7 +262,7 @@ class VirtualModel:
         nan = np.full(p, np.nan)
         if precise or want_u:
             y, u = loop_model.response(theta, want_u=want_u)
-            figs = step_figures(step.t[start:], y[:, start:], rise=precise)
+            figs = step_figures(step.t[start:], y[:, start:], rise=precise, final=loop_model.steady(theta))
             finite, residual, timed = np.all(np.isfinite(y), axis=1), loop_model.last_residual, np.ones(p, dtype=bool)
         else:
             # The optimiser's path. As the paper argues, the time response of a loop without its

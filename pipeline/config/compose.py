@@ -24,7 +24,7 @@ from methods.core.analysis import characteristic_polynomial, require_stabilising
 from methods.core.controllers import LinearController
 from methods.core.errors import ConfigError
 from methods.core.seeds import Streams
-from methods.core.step import step_index, step_segment
+from methods.core.step import period_of, step_index, step_segment
 from methods.core.transfer import DiscreteTF
 from methods.optim.base import NoSearch, Solver
 from pipeline.config.schema import Settings, refuse_nested_targets
@@ -186,17 +186,23 @@ def auto_reference_model(spec: dict[str, Any], settings: Settings, plant: Plant 
 
     τ comes from the 63 % time of the step response of the plant's linear model in the loop with
     the initial controller (in an open-loop experiment: of the plant alone), or, for recorded data,
-    of the recorded step response itself, divided by ``speed``.
+    of the recorded loop itself (a periodic record: its mean response to the reference's largest
+    edge, which must settle within the edge's stretch; else a step of the record that settles),
+    divided by ``speed``. The note returned says which.
     """
     key = "method.reference_model"
     order = checks.whole(spec.get("order", 2), f"{key}.order", 1)
     speed = checks.positive(spec.get("speed", 1.0), f"{key}.speed")
     if recording is not None:
-        t63, loop = _recorded_time_to_63(recording.load(launch_dir)), "the recorded step response"
+        exp = recording.load(launch_dir)
+        t63, loop = _periodic_time_to_63(exp), "the recorded loop's mean response to the reference's largest edge"
         if t63 is None:
-            raise ConfigError(key, "auto scales M to the recorded loop's step response, and this data is not a "
-                                   "step that settles: choose a model (reference_model@method.reference_model="
-                                   "unit_second_order) or give num and den")
+            t63, loop = _recorded_time_to_63(exp), "the recorded step response"
+        if t63 is None:
+            raise ConfigError(key, "auto scales M to the recorded loop's step response, and this data has no step, "
+                                   "nor a periodic reference, that settles before the reference moves again: choose "
+                                   "a model (reference_model@method.reference_model=unit_second_order) or give num "
+                                   "and den")
         return _critically_damped(spec, t63, order, speed, loop)
     assert plant is not None
     if plant.reference_model is not None:
@@ -235,6 +241,32 @@ def _critically_damped(spec: dict, t63: float, order: int, speed: float, loop: s
     resolved = {"num": [1.0], "den": [float(c) for c in den.coeffs], "ts": None,
                 "discretisation": spec.get("discretisation", "zoh"), "inverse": spec.get("inverse", "causal")}
     return resolved, f"M(s) = 1/({tau:.4g} s + 1)^{order} ({loop}'s 63 % time is {t63:.4g} s, speed {speed:g})"
+
+
+def _periodic_time_to_63(exp) -> float | None:
+    """The 63 % time of a periodic record's response to the largest edge of its reference: the
+    periods after the first averaged, read from the edge to the next one; None when r does not
+    repeat twice, or the response has not settled (to 1 % of its final value over its last tenth)
+    before the reference moves again."""
+    r = np.asarray(exp.r, dtype=float)
+    p = period_of(r)
+    if p is None or exp.n // p < 2:
+        return None
+    y = exp.average()[1]
+    count = exp.n // p
+    mean = np.mean([y[k * p:(k + 1) * p] for k in range(1, count)], axis=0)
+    jump = np.abs(np.diff(np.concatenate([r[p - 1:p], r[:p]])))
+    k = int(np.argmax(jump))
+    rr, yy = np.roll(r[:p], -k), np.roll(mean, -k)
+    moves = np.flatnonzero(np.abs(np.diff(rr)) > 1e-9 * max(1.0, float(np.abs(rr).max())))
+    end = int(moves[0]) + 1 if moves.size else p
+    x = (yy[:end] - yy[-1]) / (rr[0] - rr[-1])  # from the level before the edge, per unit step
+    tail = x[-max(3, end // 10):]
+    final = float(np.mean(tail))
+    if final == 0 or np.max(np.abs(tail - final)) > 0.01 * abs(final):
+        return None
+    hit = np.flatnonzero(x / final >= 1 - np.exp(-1))
+    return float(hit[0] * exp.ts) if hit.size else None
 
 
 def _recorded_time_to_63(exp) -> float | None:

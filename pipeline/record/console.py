@@ -35,7 +35,10 @@ def headline(metrics: Mapping[str, float]) -> str:
     ts, ts0 = metrics.get("settling_time_s"), metrics.get("initial_settling_time_s")
     if ts is not None:
         return f"settling {number(ts, 3)} s" + (f" (initial {number(ts0, 3)} s)" if ts0 is not None else "")
-    pj = metrics.get("predicted_J")
+    pj, pj0 = metrics.get("predicted_J"), metrics.get("predicted_J0")
+    if pj is not None and pj0:
+        return f"predicted J0 {number(pj0)} → J {number(pj)} ({number(pj / pj0, 3)}×, over the prediction's stretch " \
+               "of the record)"
     if pj is not None and j0:
         return f"J0 {number(j0)} → predicted J {number(pj)} ({number(pj / j0, 3)}×)"
     return f"predicted J {number(pj)}" if pj is not None else ""
@@ -66,8 +69,10 @@ def run_summary(doc: Mapping[str, Any], out_dir: Path, link: str) -> str:
         lines.append(", ".join(figs))
     said = next((n.split(" — ")[0] for n in doc.get("notes") or [] if n.startswith("predicted ")), None)
     if said:
-        covered = {1.0: " (the truth lies in the bands)", 0.0: " (the truth lies outside a band)"}.get(
-            m.get("prediction_covered"), "")
+        covered = {1.0: " (the validated truth lies in the bands)",
+                   0.0: " (the validated truth lies outside a band)"}.get(m.get("prediction_covered"), "")
+        if m.get("prediction_missed"):
+            covered = " (it misses the validated loop: see the notes)"
         lines.append(f"from the data alone: {said}{covered}")
     lines.append(f"verdict: {doc.get('verdict')}" + (f" ({'; '.join(doc['reasons'])})" if doc.get("reasons") else ""))
     return "\n".join(lines)

@@ -41,6 +41,7 @@ def execute(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress 
     if plant is not None:
         job.input_range, job.shaded = plant.input_range, plant.shaded()
         job.units = (plant.output_unit, plant.input_unit)
+        job.dead_zone, job.linear = plant.has_dead_zone, plant.is_linear
         job.controller = make_controller(comps.controller_factory, plant.sample_time)
         job.theta0 = None if acq.initial_params is None else \
             job.controller.check_theta(acq.initial_params, key=acq.initial_params_key)

@@ -30,8 +30,10 @@ class JobState:
         ``acquire_time_s``, ``validate_time_s``, ``total_time_s``.
     notes : list of str
         What the user should know (composition's choices, unknown initial gains, ...).
-    input_range, units, shaded
-        The plant's actuator limits, (output, input) units and intervals to shade (plots, verdict).
+    input_range, units, shaded, dead_zone, linear
+        The plant's actuator limits, (output, input) units, intervals to shade (plots, verdict),
+        whether it has an input dead zone (the verdict's "hardly moves" check names it) and whether
+        it is linear (the verdict counts a missed prediction only then).
     method_name : str
     """
 
@@ -47,3 +49,5 @@ class JobState:
     method_name: str = ""
     units: tuple[str, str] = ("", "")
     shaded: list[tuple[float, float, str]] = field(default_factory=list)
+    dead_zone: bool = False
+    linear: bool = True

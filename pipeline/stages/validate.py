@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from methods.base import Method
-from methods.core.analysis import closed_loop_poles, loop_margins
+from methods.core.analysis import closed_loop_dc_gain, closed_loop_poles, has_integrator, loop_margins
 from methods.core.errors import DataError
 from methods.core.experiment import Experiment
-from methods.core.results import TuningResult
+from methods.core.results import LoopController, TuningResult
 from methods.core.seeds import Streams
 from methods.core.step import step_index, step_info
 from methods.core.transfer import DiscreteTF
@@ -56,19 +56,43 @@ def tracking_cost(y: np.ndarray, r: np.ndarray, m: DiscreteTF | None) -> tuple[f
     return float(e @ e), yd
 
 
-def judged_step_metrics(t: np.ndarray, y: np.ndarray, y_true: np.ndarray | None, start: float,
-                        prefix: str = "") -> dict[str, float]:
-    """Step figures of a loop, each relative to the operating point before the step.
+def steady_gain(g: DiscreteTF | None, loop: LoopController, linear: bool) -> float | None:
+    """The loop's steady output per unit step of r, T(1): 1 with integral action (a pole at z = 1 in
+    the controller or the plant of a 1-DOF loop, whatever the plant's nonlinearity, if it settles at
+    all), else the closed-loop DC gain of a linear plant's model; None where it cannot be known."""
+    if loop.reference is None and (has_integrator(loop.feedback) or (g is not None and has_integrator(g))):
+        return 1.0
+    if g is not None and linear:
+        gain = closed_loop_dc_gain(g, loop.feedback, loop.reference)
+        return gain if np.isfinite(gain) else None
+    return None
+
+
+#: What a run says when a loop's steady state cannot be known.
+UNKNOWN_STEADY = ("step figures of the {what} are read against the end of the record: its steady state is unknown "
+                  "(a nonlinear plant and no integral action)")
+
+
+def judged_step_metrics(t: np.ndarray, y: np.ndarray, y_true: np.ndarray | None, r: np.ndarray, start: float,
+                        gain: float | None, prefix: str = "") -> dict[str, float]:
+    """Step figures of a loop (:func:`methods.core.step.step_figures`), each relative to the
+    operating point before the step and measured against the loop's steady state: the operating
+    point plus ``gain`` (the loop's T(1), :func:`steady_gain`) times the step of ``r``; None: the
+    end of the record.
 
     They are taken from the output without measurement noise (``y_true``) when the simulation
     knows it: the overshoot is a peak and the settling time the last exit from a 2 % band, so on a
     noisy measurement they grade the noise, not the loop. The figures of the measured ``y`` are
-    then added as ``measured_*``.
+    then added as ``measured_*``. A figure the horizon cannot hold (a loop that has not settled by
+    the end of the run) is absent.
     """
+    k0 = int(np.searchsorted(t, start - 1e-12))
+    tail = max(3, r.size // 50)
+    size = float(np.mean(r[-tail:])) - (float(np.mean(r[:k0])) if k0 > 0 else 0.0)
+
     def figures(x: np.ndarray) -> dict[str, float]:
-        k0 = int(np.searchsorted(t, start - 1e-12))
         base = float(np.mean(x[:k0])) if k0 > 0 else 0.0
-        return step_info(t, x, start, base)
+        return step_info(t, x, start, base, final=None if gain is None else gain * size)
 
     if y_true is None:
         return {f"{prefix}{k}": v for k, v in figures(y).items()}
@@ -103,35 +127,64 @@ def operating_point(data: Experiment | None) -> float:
     return float(((data.meta if data is not None else {}).get("operating_point") or {}).get("y", 0.0))
 
 
-def initial_step_figures(exp: Experiment) -> dict[str, float]:
-    """The initial controller's own step figures (from the average when the runs were repeated)."""
+def initial_step_figures(exp: Experiment, gain: float | None) -> dict[str, float]:
+    """The initial controller's own step figures (from the average when the runs were repeated),
+    against the initial loop's steady state (``gain``: its T(1), :func:`steady_gain`)."""
     if exp.meta.get("loop") != "closed":
         return {}
     k = step_index(exp.r) if exp.meta.get("recorded") else None
     if not exp.meta.get("is_step") and k is None:
         return {}
     start = exp.meta.get("step_start", 0.0) if k is None else float(exp.t[k])
-    return judged_step_metrics(exp.t, exp.average()[1], exp.y_true, start, prefix="initial_")
+    return judged_step_metrics(exp.t, exp.average()[1], exp.y_true, exp.r, start, gain, prefix="initial_")
+
+
+def initial_gain(g: DiscreteTF | None, result: TuningResult, theta0: np.ndarray | None,
+                 linear: bool) -> float | None:
+    """T(1) of the loop that took the data (the initial controller θ0 in a 1-DOF loop; None: unknown)."""
+    if theta0 is None or not np.any(theta0):
+        return None
+    return steady_gain(g, LoopController(result.controller.tf(theta0)), linear)
 
 
 def validate_recorded(raw: Experiment, data: Experiment, result: TuningResult, method: Method,
                       m: DiscreteTF | None, predictor: str = "auto", seed=None,
                       theta0: np.ndarray | None = None) -> Validation:
     """Recorded data without a simulator: the data's figures and the method's prediction of the tuned loop."""
-    metrics = {**initial_metrics(raw, m), **initial_step_figures(raw), "tune_time_s": float(result.tune_time_s),
-               **result.metrics}
+    metrics = {**initial_metrics(raw, m), **initial_step_figures(raw, initial_gain(None, result, theta0, False)),
+               "tune_time_s": float(result.tune_time_s), **result.metrics}
     notes = [*result.notes, "recorded data without a simulator: no closed-loop validation run"]
-    found = check(method, data, result, None, predictor, seed, theta0)
+    found = check(method, data, result, None, predictor, seed, theta0, raw=raw, m=m)
     metrics.update(found.metrics)
     notes.extend(found.notes)
-    prediction = found.prediction
-    if prediction is not None:
-        if m is not None and prediction.y is not None and prediction.start == 0 and prediction.y.size == raw.n:
-            j, _ = tracking_cost(prediction.y + operating_point(data), raw.r, m)
-            if j is not None:
-                metrics["predicted_J"] = j
+    if found.prediction is not None:
         notes.append("predicted_* figures are predictions from the data for the tuned controller, not measurements")
-    return Validation(metrics=metrics, loop=None, y_model=None, notes=notes, check=found)
+    return Validation(metrics=without_meaningless(metrics, notes, raw.r), loop=None, y_model=None, notes=notes,
+                      check=found)
+
+
+#: J0 below this share of the reference's energy Σ r² says the criterion has nothing to judge.
+NEGLIGIBLE_J0 = 1e-9
+
+
+def without_meaningless(metrics: dict[str, float], notes: list[str], r: np.ndarray | None = None) -> dict[str, float]:
+    """The figures that mean nothing for this run taken out, with a note: J, J0 and their
+    predictions where J0 is negligible (the criterion does not judge a run whose initial loop
+    already is the reference model, or whose signals barely move); the margins of a loop that is
+    unstable (a margin is a distance from instability, which an unstable loop does not have)."""
+    out = dict(metrics)
+    j0 = out.get("J0")
+    energy = float(np.dot(r, r)) if r is not None else 0.0
+    if j0 is not None and j0 <= NEGLIGIBLE_J0 * max(energy, 1.0):
+        for k in [k for k in out if k in ("J", "J0") or k.startswith(("predicted_J", "prediction_error_J",
+                                                                       "prediction_covered_J"))]:
+            out.pop(k)
+        notes.append(f"J0 = {j0:.3g} is negligible against the reference's energy: J is not reported (the criterion "
+                     "does not judge this run; see the step figures)")
+    if out.get("closed_loop_stable") == 0.0:
+        for k in ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s", "phase_crossover_rad_s"):
+            out.pop(k, None)
+    return out
 
 
 #: A validation output this many times larger than the reference and the data has diverged.
@@ -181,14 +234,16 @@ def validate(plant: Plant, raw: Experiment, data: Experiment, result: TuningResu
         (None: no prediction), the predictor it uses, and the controller that took the data; the
         prediction is compared with the simulator's truth (:mod:`pipeline.stages.prediction`).
     """
-    metrics = {**initial_metrics(raw, m), **initial_step_figures(raw), "tune_time_s": float(result.tune_time_s),
-               **result.metrics}
-    notes = list(result.notes)
     g = plant.linear_model()
+    start_gain = initial_gain(g, result, theta0, plant.is_linear)
+    metrics = {**initial_metrics(raw, m), **initial_step_figures(raw, start_gain),
+               "tune_time_s": float(result.tune_time_s), **result.metrics}
+    notes = list(result.notes)
     margins = loop_margins(g, result.loop.feedback) if g is not None else None
     found = None
     if method is not None:  # (predicted from the data before the validation run checks it)
-        found = check(method, data, result, plant, predictor, streams.prediction(), theta0, streams.truth(), margins)
+        found = check(method, data, result, plant, predictor, streams.prediction(), theta0, streams.truth(), margins,
+                      raw=raw, m=m)
         metrics.update(found.metrics)
         notes.extend(found.notes)
         if found.prediction is not None:
@@ -208,7 +263,14 @@ def validate(plant: Plant, raw: Experiment, data: Experiment, result: TuningResu
     e = loop.y - loop.r
     metrics["J_track"] = float(e @ e)  # the tuned loop's tracking error, beside the initial J0_track (every method)
     if raw.meta.get("is_step"):
-        metrics.update(judged_step_metrics(raw.t, loop.y, loop.y_true, raw.meta.get("step_start", 0.0)))
+        gain = steady_gain(g, result.loop, plant.is_linear)
+        figures = judged_step_metrics(raw.t, loop.y, loop.y_true, loop.r, raw.meta.get("step_start", 0.0), gain)
+        metrics.update(figures)
+        if gain is None:
+            notes.append(UNKNOWN_STEADY.format(what="tuned loop"))
+        if "settling_time_s" not in figures:
+            notes.append(f"settling time of the tuned loop: longer than the horizon (it is outside the 2 % band "
+                         f"of its steady state at the end of the {raw.t[-1] - raw.t[0] + raw.ts:g} s run)")
     metrics.update(effort(loop.u))
     y_virtual = None
     if result.prediction is not None and result.prediction.y is not None and reference is None:
@@ -223,8 +285,10 @@ def validate(plant: Plant, raw: Experiment, data: Experiment, result: TuningResu
         metrics.update(margins)
         if metrics.get("closed_loop_stable") == 0.0:
             notes.append("the tuned closed loop is unstable (largest closed-loop pole radius "
-                         f"{metrics['closed_loop_pole_radius']:.6f}); its figures cover the simulated horizon only")
+                         f"{metrics['closed_loop_pole_radius']:.6f}): it has no margins, and its other figures cover "
+                         "the simulated horizon only")
         if not plant.is_linear:
             notes.append("margins and stability are those of the plant's linear part "
                          "(saturation/quantisation/dead zone excluded)")
-    return Validation(metrics=metrics, loop=loop, y_model=yd, notes=notes, y_virtual=y_virtual, check=found)
+    return Validation(metrics=without_meaningless(metrics, notes, raw.r), loop=loop, y_model=yd, notes=notes,
+                      y_virtual=y_virtual, check=found)

@@ -1,4 +1,5 @@
-"""The verdict of a run that completed: did the tuning give a usable, better controller?
+"""The verdict of a run that completed: did the tuning give a usable, better controller, and what
+shows it?
 
 A run that finishes (status ok) may still have a bad result, and says so: ``summary.json`` gets
 ``verdict`` and ``reasons``, the console a WARNING line, the MLflow run a tag, a sweep's table a
@@ -6,13 +7,16 @@ column. The verdicts, worst first:
 
 * ``unstable``: the tuned loop is unstable (closed-loop poles of the linear model, or a data-based
   prediction of an unstable loop);
-* ``suspect``: the figures cannot be trusted: the output hardly moved (a dead zone never left),
-  the actuator saturated most of the time, the optimiser never left its start point, no candidate
-  met the method's constraints, the method's own prediction missed the validated loop, or nothing
-  at all checks a controller tuned from recorded data;
-* ``no_better``: the tuned loop is not better than the initial one (J ≥ J0, or for a method
-  without a reference model a settling time no shorter);
-* ``improved``: none of the above.
+* ``suspect``: the figures cannot be trusted, or nothing shows that the tuned loop is better: the
+  output hardly moved in a closed loop, the actuator saturated most of the time, the optimiser
+  never left its start point, no candidate met the method's constraints, a prediction (the
+  method's own, or the data-based one) missed the validated loop, or, for recorded data, the
+  prediction cannot tell the tuned loop from the initial one (its band of J straddles J0) or
+  there is no prediction at all;
+* ``no_better``: the tuned loop is not better than the initial one (J ≥ J0; for recorded data the
+  predicted J ≥ the predicted J0; for a method without a reference model a settling time no shorter);
+* ``improved``: better, with evidence: a validation run, or a prediction whose band of J (of the
+  settling time, for a method without a reference model) lies below the initial loop's.
 
 Exit code 0 stays for every completed run; ``fail_on`` (or ``strict=true``) turns chosen verdicts
 into exit 1 for scripted use (:attr:`pipeline.config.schema.Settings.failing`).
@@ -28,6 +32,7 @@ import numpy as np
 
 from methods.core.results import TuningResult
 from pipeline.config.schema import VERDICTS
+from pipeline.stages.prediction import band_text, described
 
 #: Worst first.
 RANK = {"unstable": 3, "suspect": 2, "no_better": 1, "improved": 0}
@@ -46,7 +51,8 @@ class Verdict:
 
 
 def judge(metrics: Mapping[str, float], result: TuningResult | None, loop: Any, data: Any,
-          input_range: tuple[float, float] | None, theta0: np.ndarray | None, method_name: str) -> Verdict:
+          input_range: tuple[float, float] | None, theta0: np.ndarray | None, method_name: str,
+          dead_zone: bool = False, linear: bool = True) -> Verdict:
     """The verdict of a completed run from its figures.
 
     Parameters
@@ -63,20 +69,21 @@ def judge(metrics: Mapping[str, float], result: TuningResult | None, loop: Any, 
     theta0 : ndarray or None
         The initial gains (None: unknown).
     method_name : str
+    dead_zone : bool
+        Whether the plant has an input dead zone (the "hardly moves" reason then names it).
+    linear : bool
+        Whether the simulated plant is linear: the data-based prediction assumes it, so only then is
+        its miss a reason (on a nonlinear plant the miss is a note beside the plant's caveat).
     """
     found: dict[str, list[str]] = {v: [] for v in VERDICTS}
     m = metrics
+    recorded = loop is None
     if m.get("closed_loop_stable") == 0.0:
         found["unstable"].append(f"the tuned loop is unstable (closed-loop pole radius "
                                  f"{m.get('closed_loop_pole_radius', float('nan')):.6f})")
-    if m.get("predicted_stable") == 0.0 and loop is None:  # (a simulator's run outranks the prediction)
-        found["unstable"].append("predicted unstable from the data" + "".join(
-            f" ({k.replace('predicted_', '')} = {m[k]:.3g})" for k in ("predicted_gain_margin_db",
-                                                                       "predicted_phase_margin_deg")
-            if k in m and m[k] < 0))
-    elif loop is None and "predicted_overshoot_pct" in m:
-        found["improved"].append(prediction_line(m))
-    _movement(found, data, loop)
+    if m.get("predicted_stable") == 0.0 and recorded:  # (a simulator's run outranks the prediction)
+        found["unstable"].append("predicted unstable from the data")
+    _movement(found, data, loop, dead_zone)
     if loop is not None and input_range is not None and np.all(np.isfinite(loop.u)):
         lo, hi = input_range
         span = hi - lo
@@ -93,36 +100,39 @@ def judge(metrics: Mapping[str, float], result: TuningResult | None, loop: Any, 
             found["suspect"].append("the method's prediction misses the validated loop by "
                                     f"{m['virtual_error_max']:.3g} "
                                     f"(more than the 2 % band of the step)")
-    if loop is None and not any(k.startswith("predicted_") for k in m):
-        found["suspect"].append("recorded data: no data-based prediction of the tuned loop (validate.predictor=none, "
-                                "or the data cannot tell), so nothing checks it before it is switched on")
-    _comparison(found, m, method_name, recorded=loop is None)
+    if m.get("prediction_missed") and linear:
+        found["suspect"].append("the data-based prediction misses the validated loop beyond the tolerances (see "
+                                "the notes): do not trust it for this plant without a validation run")
+    if recorded and not found["unstable"]:
+        _evidence(found, m, method_name)
+    elif not recorded:
+        _comparison(found, m)
     worst = max((v for v in VERDICTS if found[v]), key=RANK.get, default="improved")
     reasons = tuple(r for v in sorted(VERDICTS, key=RANK.get, reverse=True) for r in found[v])
+    if worst == "improved" and recorded:
+        reasons = (prediction_line(m),)
     return Verdict(worst, reasons)
 
 
 def prediction_line(m: Mapping[str, float]) -> str:
-    """"predicted overshoot 31 % ± 6 %, settling 2.1 s ± 0.2 s, ..." from a run's metrics."""
-    parts = []
-    for key, label, unit in (("overshoot_pct", "overshoot", "%"), ("settling_time_s", "settling", "s"),
-                             ("gain_margin_db", "GM", "dB"), ("phase_margin_deg", "PM", "deg")):
-        if f"predicted_{key}" in m:
-            band = m.get(f"predicted_{key}_band")
-            parts.append(f"{label} {m[f'predicted_{key}']:.3g} {unit}" + (f" ± {band:.2g} {unit}" if band else ""))
-    return "predicted " + ", ".join(parts)
+    """"predicted overshoot 31 % [25, 38], settling 2.1 s [1.9, 2.4], ..." from a run's metrics."""
+    return described(m) or "nothing predicted"
 
 
-def _movement(found: dict, data: Any, loop: Any) -> None:
-    """The output hardly moves: the plant never left its dead zone, or the data carries no information."""
-    for what, y, r in (("initial experiment", None if data is None else data.y, None if data is None else data.r),
-                       ("validation run", None if loop is None else loop.y, None if loop is None else loop.r)):
-        if y is None or not np.all(np.isfinite(y)):
+def _movement(found: dict, data: Any, loop: Any, dead_zone: bool) -> None:
+    """The output hardly moves in a closed loop (where y and r share a unit): the plant never left
+    its dead zone (a plant with one), or the loop barely responds."""
+    closed = data is not None and (data.meta or {}).get("loop") == "closed"
+    for what, exp in (("initial experiment", data if closed else None), ("validation run", loop)):
+        if exp is None or not np.all(np.isfinite(exp.y)):
             continue
-        ref = float(np.ptp(r)) if r is not None else 0.0
-        if ref > 0 and float(np.ptp(y)) < 0.05 * ref:
-            found["suspect"].append(f"the output hardly moves in the {what} (range {np.ptp(y):.3g} against the "
-                                    f"reference's {ref:.3g}): the plant may never have left its dead zone")
+        # (ranges from the rest at 0 the loop starts from: a step at the first sample moves r from 0)
+        ref, out = float(np.ptp(np.r_[0.0, exp.r])), float(np.ptp(np.r_[0.0, exp.y]))
+        if ref > 0 and out < 0.05 * ref:
+            why = ": the plant may never have left its dead zone" if dead_zone else \
+                ": the loop barely responds to its reference (its figures say little)"
+            found["suspect"].append(f"the output hardly moves in the {what} (range {out:.3g} against the "
+                                    f"reference's {ref:.3g}){why}")
 
 
 def _search(found: dict, result: TuningResult, theta0: np.ndarray | None) -> None:
@@ -134,15 +144,51 @@ def _search(found: dict, result: TuningResult, theta0: np.ndarray | None) -> Non
                                 "iteration): the data may not constrain the parameters")
 
 
-def _comparison(found: dict, m: Mapping[str, float], method_name: str, recorded: bool) -> None:
-    """Better than the initial controller, by the method's own reference: J, else the step figures."""
-    j = m.get("predicted_J" if recorded else "J")
+def _comparison(found: dict, m: Mapping[str, float]) -> None:
+    """A validated run: better than the initial controller by the method's own reference, J, else
+    the step figures."""
+    j = m.get("J")
     if j is not None and "J0" in m:
         if j >= m["J0"]:
-            tag = "predicted J" if recorded else "J"
-            found["no_better"].append(f"{tag} = {j:.4g} is not below the initial controller's J0 = {m['J0']:.4g}")
+            found["no_better"].append(f"J = {j:.4g} is not below the initial controller's J0 = {m['J0']:.4g}")
         return
-    pre = "predicted_" if recorded else ""
-    ts, ts0 = m.get(f"{pre}settling_time_s"), m.get("initial_settling_time_s")
+    ts, ts0 = m.get("settling_time_s"), m.get("initial_settling_time_s")
     if ts is not None and ts0 is not None and ts >= ts0:
         found["no_better"].append(f"settling time {ts:.3g} s is not below the initial controller's {ts0:.3g} s")
+
+
+def _evidence(found: dict, m: Mapping[str, float], method_name: str) -> None:
+    """Recorded data: only a prediction can show the tuned loop better, and only where its band lies
+    on the right side of the initial loop's figure (J0 predicted by the same predictor over the same
+    stretch of the record, else the measured J0; for a method without a reference model the
+    initial loop's settling time)."""
+    if not any(k.startswith("predicted_") for k in m):
+        found["suspect"].append("recorded data: no data-based prediction of the tuned loop (validate.predictor=none, "
+                                "or the data cannot tell), so nothing checks it before it is switched on")
+        return
+    j = m.get("predicted_J")
+    j0 = m.get("predicted_J0", m.get("J0"))
+    which = "predicted J0" if "predicted_J0" in m else "J0"
+    if j is not None and j0 is not None:
+        hi = m.get("predicted_J_hi", j)
+        if j >= j0:
+            found["no_better"].append(f"predicted J = {band_text(j, m.get('predicted_J_lo'), hi)} is not below the "
+                                      f"initial controller's {which} = {j0:.4g}")
+        elif hi >= j0:
+            found["suspect"].append(f"the prediction cannot tell the tuned loop from the initial one: predicted J = "
+                                    f"{band_text(j, m.get('predicted_J_lo'), hi)} reaches the {which} = {j0:.4g}")
+        return
+    ts, ts0 = m.get("predicted_settling_time_s"), m.get("initial_settling_time_s")
+    if ts is not None and ts0 is not None and "J0" not in m:
+        hi = m.get("predicted_settling_time_s_hi", ts)
+        if ts >= ts0:
+            found["no_better"].append(f"predicted settling time {ts:.3g} s is not below the initial controller's "
+                                      f"{ts0:.3g} s")
+        elif hi >= ts0:
+            found["suspect"].append(f"the prediction cannot tell the tuned loop from the initial one: predicted "
+                                    f"settling {band_text(ts, m.get('predicted_settling_time_s_lo'), hi, 's')} "
+                                    f"reaches the initial {ts0:.3g} s")
+        return
+    if method_name != "none":
+        found["suspect"].append("recorded data: the prediction gives no figure to compare with the initial loop's "
+                                "(no predicted J or settling time), so nothing shows the tuned loop is better")

@@ -6,7 +6,9 @@
     ddtune-report table1 --sweep latest   # a paper's layout (pipeline.tools.paper_tables)
 
 Rows are grouped by the ``choice.<group>`` tags (mean over the runs of a group, e.g. seeds); columns
-are the run count, every metric and every tuned parameter. Paper-layout tables build on
+are the run count, the verdicts, every metric and every tuned parameter. A run whose verdict is
+``unstable`` is counted in ``runs`` and ``verdicts`` and left out of the statistics (its J and step
+figures describe a diverging loop, and one of them would swamp a mean). Paper-layout tables build on
 :func:`runs_frame` and :func:`table`.
 """
 
@@ -155,8 +157,8 @@ def _numeric_if_possible(col: pd.Series) -> pd.Series:
 def table(df: pd.DataFrame, by: Sequence[str] | None = None, stat: str = "mean", everything: bool = False
           ) -> pd.DataFrame:
     """Group runs by choice tags; ``stat`` (mean, median, std, min or max) of the headline metrics and
-    the tuned parameters (``everything``: of every metric) over each group, the run count and the
-    verdicts. The spread of a seed sweep is ``stat="std"``."""
+    the tuned parameters (``everything``: of every metric) over each group's runs that are not
+    unstable, the run count and the verdicts. The spread of a seed sweep is ``stat="std"``."""
     if stat not in STATS:
         raise SystemExit(f"error: --stat: unknown statistic {stat!r}; choose {', '.join(STATS)}")
     if df.empty:
@@ -179,6 +181,7 @@ def table(df: pd.DataFrame, by: Sequence[str] | None = None, stat: str = "mean",
     verdicts = df["tags.verdict"].fillna("-") if "tags.verdict" in df else pd.Series("-", index=df.index)
     if "status" in df:  # (with --include-failed: a killed, failed or running run is that, never a result)
         verdicts = verdicts.where(df["status"] == "FINISHED", df["status"].str.lower())
+    values = values.mask(verdicts == "unstable")  # (counted, never averaged)
     if not keys:
         out = values.agg(stat).to_frame().T
         out.insert(0, "runs", len(df))
