@@ -109,7 +109,7 @@ def _summary(ctx: JobContext, job: JobState, status: str, error: str | None, fir
     verdict = None
     if not error:
         verdict = judge(val.metrics, result, val.loop, job.raw, job.input_range, job.theta0, job.method_name,
-                        dead_zone=job.dead_zone, linear=job.linear)
+                        dead_zone=job.dead_zone, linear=job.linear, expected=val.y_model)
         if verdict.bad:
             log.warning("verdict %s: %s", verdict.verdict, "; ".join(verdict.reasons))
     notes = job.notes + (val.notes if val is not None else []) + ([f"not tracked: {untracked}"] if untracked else [])

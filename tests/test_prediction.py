@@ -118,6 +118,34 @@ def test_periodic_prediction_of_noise_free_data_is_the_true_loop():
         assert lo <= truth[k] <= hi, k
 
 
+def test_two_steady_periods_still_give_bands_that_hold_the_truth():
+    """Three periods of a square wave leave two steady ones, too few for a spread: the band comes
+    from noise replicas of one period about their mean, and holds the true margins."""
+    plant = LinearPlant(*G1, sample_time=TS, delay_s=0.2, noise_std=0.002)
+    data = square_experiment(plant, [0.14, 0.11], period=20.0, duration=60.0, seed=1)
+    tuned = result_for([0.2, 0.12])
+    pred = predict_loop(data, tuned, "periodic", seed=0, theta0=np.array([0.14, 0.11]))
+    truth = loop_margins(plant.linear_model(), tuned.loop.feedback)
+    assert any("about the mean of 2" in n for n in pred.notes), pred.notes
+    lo, hi = pred.bands["gain_margin_db"]
+    assert lo < pred.figures["gain_margin_db"] < hi and lo <= truth["gain_margin_db"] <= hi
+    assert abs(pred.figures["gain_margin_db"] - truth["gain_margin_db"]) < 0.3
+
+
+def test_a_stiff_plant_from_open_loop_prbs_is_modelled_at_its_own_order():
+    """The extended study's stiff plant 1/((10 s + 1)(0.1 s + 1)), open-loop PRBS, seed 0: a
+    second-order scan reads a delay of a few samples (it stands in for the fast lag), so the orders
+    are also tried at shorter delays; the tuned PIDs (one with a negative KD) are predicted stable,
+    as they are, with the true GM."""
+    from pipeline.tools.prediction_study import run_case
+
+    rows = run_case("extended", "stiff", "open_prbs", 0)
+    for row in rows:
+        assert row["stable"] and row["predicted_stable"], row["controller"]
+        if row["controller"] != "initial PI":  # (its crossover lies where the 1 s bits hardly excite)
+            assert abs(row["pred_gain_margin_db"] - row["true_gain_margin_db"]) <= 1.0, row["controller"]
+
+
 def test_a_crossover_below_the_lowest_harmonic_is_unknown_to_the_periodic_predictor_not_to_auto():
     """A sluggish PI crosses |L| = 1 below the square wave's first harmonic (0.31 rad/s): the periodic
     predictor cannot tell its phase margin; ``auto`` takes it from the output-error model, which
@@ -149,6 +177,11 @@ def test_combine_takes_the_narrowest_of_agreeing_bands_and_widens_over_a_disagre
     assert c.figures["phase_margin_deg"] == 40.0 and c.bands["phase_margin_deg"] == (39.0, 62.0)  # disagree
     assert c.figures["gain_margin_db"] == 6.0  # only one gives it
     assert any("disagree" in n and "phase_margin_deg 40 (periodic) vs 60 (parametric)" in n for n in c.notes)
+    assert c.stable is True
+    # one predictor sees the loop unstable: unstable is reported (the cautious reading), with a note
+    u = combine({"periodic": a, "parametric": Prediction(figures={}, stable=False)}, ("periodic", "parametric"))
+    assert u.stable is False and any("disagree on stability: periodic stable, parametric unstable" in n
+                                     for n in u.notes), u.notes
 
 
 def test_negative_integral_gain_is_predicted_unstable():

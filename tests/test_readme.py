@@ -15,6 +15,7 @@ import shlex
 import shutil
 import subprocess
 
+import pandas as pd
 import pytest
 
 from helpers import ROOT, Runner, as_typed, compose
@@ -49,11 +50,16 @@ def documented_commands() -> list[list[str]]:
                         out.append(argv)
                         if m := STATED.search(line):
                             VERDICT_STATED[tuple(argv)] = m.group(1)
+                        SWEEP_VERDICTS[tuple(argv)] = {"improved", *STATED_ANY.findall(line.partition("#")[2])}
     return out
 
 
 #: Commands whose document states a verdict other than ``improved`` beside them (and why).
 VERDICT_STATED: dict[tuple[str, ...], str] = {}
+#: Every verdict a command's comment names (``# G4: verdict unstable ...``): a sweep's jobs get
+#: only these (and ``improved``).
+SWEEP_VERDICTS: dict[tuple[str, ...], set[str]] = {}
+STATED_ANY = re.compile(r"\bverdict (unstable|suspect|no_better|improved)\b")
 
 
 def _is_run(argv: list[str]) -> bool:
@@ -116,7 +122,13 @@ def test_documented_sweeps_and_side_commands_run_as_written(tmp_path):
     for command in COMMANDS:
         if command in SINGLE or any(c in command for c in CLUSTER):
             continue
+        before = set((tmp_path / "outputs").glob("multirun/*/*/summary.csv"))
         res = subprocess.run(as_typed(command), cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
         assert res.returncode == 0, (" ".join(command), res.stderr[-2000:])
+        if command in SWEEPS:  # (a verdict other than improved is stated beside the sweep, with its reason)
+            table = sorted(set((tmp_path / "outputs").glob("multirun/*/*/summary.csv")) - before)
+            assert table, " ".join(command)
+            got = set(pd.read_csv(table[-1])["verdict"])
+            assert got <= SWEEP_VERDICTS[tuple(command)], (" ".join(command), got)
         if command[0] == "ddtune-report":
             assert ("workflowType=machine_learning" if "--ui" in command else "|") in res.stdout, " ".join(command)

@@ -21,6 +21,8 @@ from plants.linear import LinearPlant
 
 TS = 0.01
 ZN = {"KP": 0.6, "KI": 0.381971, "KD": 0.23562}  # the V-Tiger paper's eq (22), the G plants' initial PID
+#: The validated figures are the subject here: no plots, no prediction, no MLflow run.
+QUICK = ("plots=false", "validate.predictor=none", "tracking.enabled=false")
 
 
 def plant_model(name: str) -> DiscreteTF:
@@ -58,7 +60,7 @@ def test_the_definition_is_python_controls_against_the_dc_gain():
 def test_every_g_plant_settles_where_an_independent_simulation_says(run, plant):
     """The ZN PID of every G plant, evaluated as given (method=none): the reported settling time and
     overshoot equal python-control's on the same loop, the band drawn about the steady state."""
-    doc, _ = run(f"plant={plant}", "method=none", "data.duration=60")
+    doc, _ = run(f"plant={plant}", "method=none", "data.duration=60", *QUICK)
     truth = independent(plant_model(plant), ZN, 60.0)
     m = doc["metrics"]
     if np.isfinite(truth["settling_time_s"]):
@@ -73,7 +75,8 @@ def test_a_creeping_loop_is_not_called_settled_early(run):
     """G4 with a small integral gain (a V-Tiger result under the old definition): the loop creeps
     towards 1 and enters its 2 % band for good at ≈ 8.5 s; a band drawn about y(100 s) said 3.1 s."""
     gains = {"KP": 0.435, "KI": 0.0111, "KD": 0.249}
-    doc, _ = run("plant=g4", "method=none", "method.params={KP: 0.435, KI: 0.0111, KD: 0.249}", "data.duration=100")
+    doc, _ = run("plant=g4", "method=none", "method.params={KP: 0.435, KI: 0.0111, KD: 0.249}", "data.duration=100",
+                 *QUICK)
     truth = independent(plant_model("g4"), gains, 100.0)
     assert truth["settling_time_s"] > 8.0
     assert doc["metrics"]["settling_time_s"] == pytest.approx(truth["settling_time_s"], abs=TS)

@@ -67,12 +67,43 @@ def test_hardly_moves_speaks_of_a_dead_zone_only_where_there_is_one(run):
     doc, _ = run("plant=tf", "plant.num=[0.01]", "plant.den=[1, 1]", "acquire.loop=open", "data=prbs",
                  "data.duration=20")
     assert not any("hardly moves" in r for r in doc["reasons"]), doc["reasons"]
+    assert doc["initial_params"] is None  # (no controller took open-loop data: there is no initial loop)
     slow, _ = run("plant=tf", "plant.num=[1]", "plant.den=[1e6, 1]", "data.duration=20",
                   "reference_model@method.reference_model=unit_second_order")
     said = [r for r in slow["reasons"] if "hardly moves" in r]
     assert slow["verdict"] == "suspect" and said and "dead zone" not in said[0], slow["reasons"]
     usm, _ = run("plant=usm_load", "method=mvrft_d", "controller=pi")
     assert any("never have left its dead zone" in r for r in usm["reasons"])
+
+
+def test_a_loop_that_follows_a_slow_reference_model_through_white_noise_moves_as_asked(run):
+    """The VRFT instrument study's job (open-loop white noise on G1, M = 1/(s + 1)²): the validation
+    run's output moves far less than its white-noise reference, as much as M r does; it is not
+    "hardly moving", and the verdict is improved."""
+    doc, _ = run("plant=g1", "controller=pi", "data=white_noise", "acquire.loop=open", "data.seed=7",
+                 "plant.noise_std=0.02", "reference_model@method.reference_model=unit_second_order", "seed=0")
+    assert doc["verdict"] == "improved", doc["reasons"]
+
+
+def test_a_virtual_response_may_miss_by_the_noise_it_carries():
+    """V-Tiger's virtual response carries the data's noise: a miss of 0.23 on a step of 10 with
+    noise 0.05 is within the 2 % band plus four times the noise; without noise it is suspect."""
+    import numpy as np
+
+    from methods.core.experiment import Experiment
+    from pipeline.stages.loop import LoopData
+    from pipeline.stages.verdict import judge
+
+    t = np.arange(600) * 0.01
+    r = np.where(t >= 1.0, 10.0, 0.0)
+    y = r + 0.05 * np.random.default_rng(0).standard_normal(t.size)
+    metrics = {"J": 1.0, "J0": 2.0, "virtual_error_max": 0.23}
+    loop = LoopData(r=r, u=r, y=r, y_true=r)
+    for noisy, expected in ((y, "improved"), (r, "suspect")):
+        data = Experiment(ts=0.01, t=t, r=r, u=r, y=noisy, meta={"loop": "closed"})
+        verdict = judge(metrics, None, loop, data, None, None, "vtiger", linear=False)
+        assert verdict.verdict == expected, verdict
+    assert verdict.reasons[0].startswith("the method's prediction misses the validated loop by 0.23")
 
 
 def test_a_negligible_j0_reports_no_j(run):
@@ -103,8 +134,8 @@ def test_recorded_data_is_improved_only_when_the_band_of_j_lies_below_j0(run):
 
 def test_a_step_prediction_keeps_vtigers_steady_state_checks_as_notes(run, caplog):
     """VRFT on a step record that has not settled at its end: the A6 check belongs to V-Tiger, so a
-    VRFT run says it only as a note of the prediction (whose virtual response it leaves out, the
-    output-error model giving the figures), never as a warning."""
+    VRFT run says it only as a note of the prediction (whose virtual response it leaves out: on
+    such data it is not exact), never as a warning."""
     doc, _ = run("plant=g1", "data.duration=4")
     assert doc["status"] == "ok"
     assert not [r for r in caplog.records if r.levelname == "WARNING" and "assumption A6" in r.getMessage()]

@@ -11,8 +11,6 @@ stores), and every batched function works on a whole population of candidates at
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from methods.core.errors import ConfigError
@@ -185,20 +183,50 @@ def nyquist_encirclements(loop_full: np.ndarray) -> np.ndarray:
     return np.rint((ang[:, -1] - ang[:, 0] + closing) / (2 * np.pi)).astype(int)
 
 
+def crossover_margins(loop: np.ndarray, omega: np.ndarray) -> dict[str, float]:
+    """Gain and phase margins of one loop frequency response L on the grid ω, read as
+    python-control's ``stability_margins`` reads them (:func:`frequency_margins` with
+    ``nearest``), and the crossover frequencies they are read at (linear in log ω between grid
+    points): ``gain_margin_db`` at ``phase_crossover_rad_s``, ``phase_margin_deg`` at
+    ``gain_crossover_rad_s``; a margin without a crossing is absent."""
+    gm, pm = frequency_margins(loop[None, :], omega, nearest=True)
+    out: dict[str, float] = {}
+    mag = np.abs(loop)
+    if np.isfinite(pm[0]):
+        out["phase_margin_deg"] = float(pm[0])
+        i = np.flatnonzero((mag[:-1] > 1) != (mag[1:] > 1))
+        margin = np.rad2deg(np.angle(-loop[i]))
+        out["gain_crossover_rad_s"] = _crossing(omega, mag - 1, int(i[np.argmin(np.abs(np.abs(margin) - abs(pm[0])))]))
+    if np.isfinite(gm[0]):
+        out["gain_margin_db"] = float(gm[0])
+        k = np.flatnonzero(((loop.imag[:-1] > 0) != (loop.imag[1:] > 0)) & (loop.real[:-1] < 0))
+        if k.size:  # (the crossing the margin is read at)
+            db = -20 * np.log10(np.abs(loop[k]))
+            out["phase_crossover_rad_s"] = _crossing(omega, loop.imag, int(k[np.argmin(np.abs(db - gm[0]))]))
+    return out
+
+
+def _crossing(w: np.ndarray, f: np.ndarray, i: int) -> float:
+    """Where ``f`` crosses zero between grid points i and i + 1 (linear in log frequency)."""
+    a, b = f[i], f[i + 1]
+    frac = a / (a - b) if a != b else 0.0
+    return float(np.exp(np.log(w[i]) + frac * (np.log(w[i + 1]) - np.log(w[i]))))
+
+
 def loop_margins(g: DiscreteTF, c: DiscreteTF, points: int = 4000) -> dict[str, float]:
     """Closed-loop stability, the gain/phase margins of the loop L = G C and their crossover frequencies.
 
     ``phase_crossover_rad_s`` is where the phase crosses −180° (the gain margin is read there),
     ``gain_crossover_rad_s`` where |L| crosses 1 (the phase margin).
 
-    Stability comes from the roots of the characteristic polynomial. The margins are
-    python-control's, computed on the loop's frequency response (an FRD) over 5 decades below the
-    Nyquist frequency, with G(e^{jω}) and C(e^{jω}) evaluated separately and multiplied: one
-    polynomial (or state-space) product with poles at z = 1 in both factors, as in a PID on an
-    integrating plant, loses all accuracy at low frequency and yields spurious crossings.
+    Stability comes from the roots of the characteristic polynomial. The margins are read as
+    python-control's ``stability_margins`` reads them (:func:`crossover_margins`; a test checks
+    them against it) on the loop's frequency response over 5 decades below the Nyquist frequency,
+    with G(e^{jω}) and C(e^{jω}) evaluated separately and multiplied: one polynomial (or
+    state-space) product with poles at z = 1 in both factors, as in a PID on an integrating plant,
+    loses all accuracy at low frequency and yields spurious crossings. (python-control on the same
+    FRD gives the same figures 50× slower: it fits splines through 4000 points.)
     """
-    import control
-
     poles = closed_loop_poles(g, c)
     rho = float(np.max(np.abs(poles))) if poles.size else 0.0
     out = {"closed_loop_stable": float(rho < 1.0), "closed_loop_pole_radius": rho}
@@ -209,15 +237,5 @@ def loop_margins(g: DiscreteTF, c: DiscreteTF, points: int = 4000) -> dict[str, 
     ok = np.isfinite(lw)
     if ok.sum() < 2:
         return out
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(lw[ok], w[ok]))
-    if np.isfinite(gm) and gm > 0:
-        out["gain_margin_db"] = float(20 * np.log10(gm))
-        if np.isfinite(wpc):
-            out["phase_crossover_rad_s"] = float(wpc)
-    if np.isfinite(pm):
-        out["phase_margin_deg"] = float(pm)
-        if np.isfinite(wgc):
-            out["gain_crossover_rad_s"] = float(wgc)
+    out.update(crossover_margins(lw[ok], w[ok]))
     return out

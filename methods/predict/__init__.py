@@ -162,8 +162,8 @@ def combine(found: dict[str, Prediction], order: tuple[str, ...]) -> Prediction:
     narrowest band gives it; where they disagree, the first in ``order`` (the one the reference
     suits) gives the value and the band is widened to hold every predictor's band, with a note. A
     figure is unknown only when no predictor gives it. J and J0 come from one predictor together
-    (their ratio is the verdict's). Stability is the first predictor's that can tell; a
-    disagreement is noted.
+    (their ratio is the verdict's). Stability is the predictors' where they agree; where they
+    disagree, unstable (the cautious reading), with a note.
     """
     from methods.predict.common import FIGURES
 
@@ -196,9 +196,11 @@ def combine(found: dict[str, Prediction], order: tuple[str, ...]) -> Prediction:
     verdicts = [(k, found[k].stable) for k in kinds if found[k].stable is not None]
     stable = verdicts[0][1] if verdicts else None
     notes: list[str] = []
-    if len({v for _, v in verdicts}) > 1:
+    if len({v for _, v in verdicts}) > 1:  # (the cautious one: a loop one predictor sees unstable is not safe)
+        stable = False
         notes.append("the predictors disagree on stability: " + ", ".join(
-            f"{k} {'stable' if v else 'unstable'}" for k, v in verdicts) + f"; {verdicts[0][0]}'s is reported")
+            f"{k} {'stable' if v else 'unstable'}" for k, v in verdicts) + "; unstable is reported, the cautious "
+            "reading")
     if far:
         notes.append("the predictors disagree (the band holds both): " + "; ".join(far))
     step_from = next((chosen[k] for k in ("overshoot_pct", "settling_time_s") if k in chosen), kinds[0])

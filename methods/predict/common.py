@@ -7,7 +7,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from methods.core.analysis import characteristic_polynomial, closed_loop_dc_gain, closed_loop_poles, frequency_margins
+from methods.core.analysis import (
+    characteristic_polynomial,
+    closed_loop_dc_gain,
+    closed_loop_poles,
+    crossover_margins,
+)
 from methods.core.step import step_figures
 from methods.core.transfer import DiscreteTF
 
@@ -128,33 +133,16 @@ def low_frequency_sign(g: np.ndarray, omega: np.ndarray, k: DiscreteTF) -> float
 
 
 def _margins(ld: np.ndarray, wd: np.ndarray) -> tuple[dict[str, float], list[str]]:
-    out: dict[str, float] = {}
-    gm, pm = frequency_margins(ld[None, :], wd, nearest=True)  # (read as the truth's: python-control's)
+    """The margins where the data knows L (read as the truth's: python-control's), and those it
+    cannot tell: a crossing below or above the known frequencies."""
+    out = crossover_margins(ld, wd)
     unknown: list[str] = []
-    m = np.abs(ld)
-    if np.isfinite(pm[0]):
-        out["phase_margin_deg"] = float(pm[0])
-        i = int(np.flatnonzero((m[:-1] > 1) != (m[1:] > 1))[0])
-        out["gain_crossover_rad_s"] = float(_crossing(wd, m - 1, i))
-    else:
+    if "phase_margin_deg" not in out:
         unknown.append("phase_margin_deg")  # |L| crosses 1 below or above the frequencies the data knows
     ph = np.unwrap(np.angle(ld))
-    if np.isfinite(gm[0]):
-        out["gain_margin_db"] = float(gm[0])
-        k = np.flatnonzero(((ld.imag[:-1] > 0) != (ld.imag[1:] > 0)) & (ld.real[:-1] < 0))
-        if k.size:  # (the crossing the margin is read at)
-            db = -20 * np.log10(np.abs(ld[k]))
-            out["phase_crossover_rad_s"] = float(_crossing(wd, ld.imag, int(k[np.argmin(np.abs(db - gm[0]))])))
-    elif ph[-1] > -np.pi or ph[0] < -np.pi:
+    if "gain_margin_db" not in out and (ph[-1] > -np.pi or ph[0] < -np.pi):
         unknown.append("gain_margin_db")  # the phase may cross -180 deg where the data is silent
     return out, unknown
-
-
-def _crossing(w: np.ndarray, f: np.ndarray, i: int) -> float:
-    """Where ``f`` crosses zero between grid points i and i + 1 (linear in log frequency)."""
-    a, b = f[i], f[i + 1]
-    frac = a / (a - b) if a != b else 0.0
-    return float(np.exp(np.log(w[i]) + frac * (np.log(w[i + 1]) - np.log(w[i]))))
 
 
 def bands_from(samples: list[Mapping[str, float]], point: Mapping[str, float], lo: float = 5.0,
@@ -172,8 +160,8 @@ def bands_from(samples: list[Mapping[str, float]], point: Mapping[str, float], l
 def widen(bands: Mapping[str, tuple[float, float]], point: Mapping[str, float], factor: float
           ) -> dict[str, tuple[float, float]]:
     """Bands scaled about the point (e.g. by 1/√2 when the samples carry twice the data's noise)."""
-    return {k: (point[k] - factor * (point[k] - a), point[k] + factor * (b - point[k])) for k, (a, b) in bands.items()
-            if k in point}
+    return {k: (float(point[k] - factor * (point[k] - a)), float(point[k] + factor * (b - point[k])))
+            for k, (a, b) in bands.items() if k in point}
 
 
 def model_figures(g: DiscreteTF, k: DiscreteTF, n: int) -> tuple[dict[str, float], np.ndarray, np.ndarray]:

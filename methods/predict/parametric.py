@@ -150,9 +150,11 @@ def fit_oe(u: np.ndarray, y: np.ndarray, ts: float, key: str = "data") -> OEMode
     The delay is searched, not only taken from the FIR estimate: a second-order model's held-out
     error (three Steiglitz–McBride iterations) over a grid of delays up to a tenth of the fitting
     part (at most 200 samples) and the FIR estimate ± 1, refined twice about the best; the orders
-    are then tried at the best delay ± 1 and the FIR estimate. Delays whose model of the chosen
-    order has a held-out error within the error's own noise (a relative 2 √(2/N) over N held-out
-    samples) of the chosen one's are reported as ``rival_delays``.
+    are then tried at the FIR estimate and at delays from three samples below the best (first
+    order: one) to one above (the scan's second-order model stands in for lags of the plant with
+    delay, which a higher order models as lags). Delays whose model of the chosen order has a
+    held-out error within the error's own noise (a relative 2 √(2/N) over N held-out samples) of
+    the chosen one's are reported as ``rival_delays``.
     """
     u, y = np.asarray(u, float), np.asarray(y, float)
     if u.size < 100:
@@ -196,8 +198,8 @@ def fit_oe(u: np.ndarray, y: np.ndarray, ts: float, key: str = "data") -> OEMode
     best_d = min(sorted({*range(0, max_lag + 1, step), max(0, d0 - 1), d0, d0 + 1}), key=scan)
     for width, stride in ((step, max(1, step // 4)), (max(1, step // 4), 1)):  # (coarse to fine)
         best_d = min(range(max(0, best_d - width), best_d + width + 1, stride), key=scan)
-    for n in ORDERS:
-        for d in sorted({max(0, best_d - 1), best_d, best_d + 1, d0}):
+    for n in ORDERS:  # (the scan's delay stands in for lags that a higher order models: try shorter ones)
+        for d in sorted({*range(max(0, best_d - (3 if n > 1 else 1)), best_d + 2), d0}):
             score(n, d)
     finite = {k: v for k, v in scores.items() if np.isfinite(v)}
     if not finite:
@@ -262,11 +264,14 @@ def parametric_prediction(data: Experiment, result: TuningResult, seed: Any = No
         point, yv, uv = figures(model.tf(), length)
     rng = np.random.default_rng(seed)
     draws = rng.multivariate_normal(model.theta, model.cov, size=DRAWS, method="eigh")
-    samples = [figures(g, length)[0] for g in (model.tf(th) for th in draws) if g.is_stable()]
-    rivals = [figures(g, length)[0] for g in model.rivals if g.is_stable()]
+    drawn = [figures(g, length)[0] for g in (model.tf(th) for th in draws) if g.is_stable()]
+    rival = [figures(g, length)[0] for g in model.rivals if g.is_stable()]
     stable = point.pop("closed_loop_stable", 1.0)
-    for s in samples + rivals:
-        s.pop("closed_loop_stable", None)
+    # the band is of the loops that are stable (an unstable loop's figures are no figures); how many
+    # of the models give an unstable loop is said
+    samples = [s for s in drawn if s.pop("closed_loop_stable", 0.0)]
+    rivals = [s for s in rival if s.pop("closed_loop_stable", 0.0)]
+    unstable_models = len(drawn) + len(rival) - len(samples) - len(rivals)
     if theta0 is not None and data.meta.get("loop") == "closed" and target is not None:
         j0 = window_cost(closed_loop_output(model.tf(), result.controller.tf(theta0), r, warm), target)
         if j0 is not None:
@@ -281,10 +286,12 @@ def parametric_prediction(data: Experiment, result: TuningResult, seed: Any = No
     for m in unknown:
         point.pop(m, None)
         point.pop({"phase_margin_deg": "gain_crossover_rad_s", "gain_margin_db": "phase_crossover_rad_s"}[m], None)
+    unsure = f" ({unstable_models} more models give an unstable loop{': stability is uncertain' if stable else ''})" \
+        if unstable_models else ""
     notes = [f"model: output-error, order {model.order}, delay {model.delay} samples ({model.delay * data.ts:g} s), "
              f"held-out fit {model.fit_pct:.1f} %" + delay_uncertainty(model),
              f"band: {len(samples)} models drawn from the parameter covariance and {len(rivals)} rival "
-             "structures",
+             "structures" + unsure,
              f"the data excites the plant up to {band / (2 * np.pi):.3g} Hz"]
     if "J" in point:
         notes.append(f"J predicted over the whole record ({n * data.ts:g} s, from "

@@ -5,7 +5,8 @@ In periodic steady state the DFT of one period gives u₀(jω), y₀(jω) and r(
 harmonics exactly, so eqs (7)–(9) of the V-Tiger paper give the tuned loop's response to the same
 periodic reference without any extension: r₁ = K⁻¹u₀ + y₀, y = (r/r₁) y₀, u = (r/r₁) u₀. Each period
 after the first (which starts from rest) gives one; their mean is the prediction and their spread
-the band (one steady period: replicas with the data's noise again, over √2). The step figures are
+the band (fewer than three steady periods: replicas of one with the data's noise again, about the
+mean, over √2). The step figures are
 read on the largest edge of r in the period, up to the next one; the margins come from
 G = y₀/u₀ at the excited harmonics that the noise leaves accurate (``MAX_RELATIVE_ERROR``).
 """
@@ -37,6 +38,8 @@ __all__ = ["MAX_RELATIVE_ERROR", "period_of", "periodic_prediction", "unit_step"
 
 #: A harmonic whose estimate of G is less accurate than this (relative) counts as unknown.
 MAX_RELATIVE_ERROR = 0.1
+#: Steady periods needed for their spread to be the band (fewer: noise replicas of one of them).
+MIN_SPREAD = 3
 
 
 def periodic_prediction(data: Experiment, result: TuningResult, period: int, seed: Any = None,
@@ -72,23 +75,28 @@ def periodic_prediction(data: Experiment, result: TuningResult, period: int, see
     point = _figures(t, yv, uv, data.r[:period], g, kc, bins, exc)
     point[0].update(cost(yv))
     samples, factor, how = [], 1.0, ""
-    if len(per) > 1:
+    if len(per) >= MIN_SPREAD:
         samples = [_figures(t, q[0], q[1], data.r[:period], q[2], kc, bins, exc) for q in per]
         for sample, q in zip(samples, per, strict=True):
             sample[0].update(cost(q[0]))
         factor, how = 1 / np.sqrt(len(per)), f"the spread over {len(per)} periods, over √{len(per)}"
-    else:
-        if sigma > 0:
-            rng = np.random.default_rng(seed)
-            k = use[0] * period
-            c0 = result.controller.tf(theta0) if theta0 is not None and data.meta.get("loop") == "closed" else None
-            for _ in range(SAMPLES):
-                n = sigma * rng.standard_normal(period)
-                du = c0.filter(n) if c0 is not None else 0.0
-                q = _one(u[k:k + period] - du, y[k:k + period] + n, data.r[:period], num, den)
-                samples.append(_figures(t, q[0], q[1], data.r[:period], q[2], kc, bins, exc))
-                samples[-1][0].update(cost(q[0]))
-            factor, how = 1 / np.sqrt(2), f"{SAMPLES} replicas of the period with the data's noise again, over √2"
+    elif sigma > 0:  # (too few periods for a spread: replicas of the first one used, about the mean)
+        rng = np.random.default_rng(seed)
+        k = use[0] * period
+        c0 = result.controller.tf(theta0) if theta0 is not None and data.meta.get("loop") == "closed" else None
+        own = _figures(t, per[0][0], per[0][1], data.r[:period], per[0][2], kc, bins, exc)[0]
+        own.update(cost(per[0][0]))
+        for _ in range(SAMPLES):
+            n = sigma * rng.standard_normal(period)
+            du = c0.filter(n) if c0 is not None else 0.0
+            q = _one(u[k:k + period] - du, y[k:k + period] + n, data.r[:period], num, den)
+            replica = _figures(t, q[0], q[1], data.r[:period], q[2], kc, bins, exc)
+            replica[0].update(cost(q[0]))
+            shifted = {key: v - own[key] + point[0][key] for key, v in replica[0].items()
+                       if key in own and key in point[0]}
+            samples.append((shifted, *replica[1:]))
+        factor, how = 1 / np.sqrt(2), (f"{SAMPLES} replicas of a period with the data's noise again, about the "
+                                      f"mean of {len(per)}, over √2")
     figures, unknown, spread = point
     figures["low_frequency_sign"] = low_frequency_sign(g[exc], bins[exc], kc)
     if theta0 is not None and data.meta.get("loop") == "closed" and "J" in figures:

@@ -117,22 +117,36 @@ def prediction_notes(pred: Prediction) -> list[str]:
 
 #: The truth's step response runs this many times the prediction's horizon (to its settling).
 TRUTH_SPAN = 5
+#: A nonlinear plant's truth is the mean of at most this many simulated step runs (as many as the
+#: validation repeats).
+TRUTH_RUNS = 8
 
 
-def true_figures(plant: Plant, result: TuningResult, n: int, size: float, seed: Any) -> tuple[dict[str, float],
-                                                                                              np.ndarray | None]:
+def true_figures(plant: Plant, result: TuningResult, n: int, size: float, seed: Any, level: float = 0.0,
+                 runs: int = 1) -> tuple[dict[str, float], np.ndarray | None]:
     """The tuned loop's unit-step figures (its response over ``TRUTH_SPAN`` × ``n`` samples) and its
-    margins, from the simulator; and the response over the first ``n`` samples."""
+    margins, from the simulator; and the response over the first ``n`` samples.
+
+    A nonlinear plant's step is of the record's ``size`` from the record's own operating point
+    ``level`` (reached after a warm-up), as its data was: a motor with friction stepped from rest
+    is another loop. ``runs`` noise-free runs are averaged (as the validation averages its repeats)."""
     g = plant.linear_model()
     if g is not None and plant.is_linear and result.loop.compensator is None and result.loop.reference is None:
         figs, y, _ = model_figures(g, result.loop.feedback, TRUTH_SPAN * n)
         return figs, y[:n]
-    r = np.concatenate([np.zeros(max(1, n // 10)), np.full(TRUTH_SPAN * n, size)])
-    loop = run_loop(plant, result.loop, r, seed)
-    y = (loop.y if loop.y_true is None else loop.y_true)
+    r = level + np.concatenate([np.zeros(max(1, n // 10)), np.full(TRUTH_SPAN * n, size)])
+    if runs == 1 or seed is None:
+        seeds = [seed] * runs
+    else:
+        seeds = (seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)).spawn(runs)
+    loops = [run_loop(plant, result.loop, r, s, n if level else 0) for s in seeds]  # (a warm-up at the level)
+    # (the mean of noise-free runs: what noise the loop itself carries, a quantised sensor's
+    # limit cycle, a load's ripple, averages out as it does in the validation's repeats)
+    y = np.mean([d.y if d.y_true is None else d.y_true for d in loops], axis=0)
+    u = np.mean([d.u for d in loops], axis=0)
     k = r.size - TRUTH_SPAN * n
     ys = (y[k:] - np.mean(y[: k])) / size
-    us = (loop.u[k:] - np.mean(loop.u[:k])) / size
+    us = (u[k:] - np.mean(u[:k])) / size
     return step_figures_of(np.arange(ys.size) * plant.sample_time, ys, us, 1.0), ys[:n]
 
 
@@ -211,10 +225,12 @@ def true_cost(plant: Plant, result: TuningResult, raw: Experiment, m: DiscreteTF
 def check(method: Method, data: Experiment, result: TuningResult, plant: Plant | None, predictor: str = "auto",
           seed: Any = None, theta0: np.ndarray | None = None, truth_seed: Any = None,
           margins: dict[str, float] | None = None, raw: Experiment | None = None,
-          m: DiscreteTF | None = None) -> PredictionCheck:
+          m: DiscreteTF | None = None, truth_runs: int = 1) -> PredictionCheck:
     """Predict, and where ``plant`` simulates the truth, compare (see the module doc). ``margins``:
     the true loop's :func:`~methods.core.analysis.loop_margins`, if validate has them already;
-    ``raw`` and ``m``: the record as acquired and the reference model, for the predicted J."""
+    ``raw`` and ``m``: the record as acquired and the reference model, for the predicted J;
+    ``truth_runs``: the validation's repeats (a nonlinear plant's truth averages as many runs, at
+    most ``TRUTH_RUNS``)."""
     raw = data if raw is None else raw
     target = record_target(raw, data, m)
     pred, seconds = predict(method, data, result, predictor, seed, theta0, target)
@@ -231,7 +247,8 @@ def check(method: Method, data: Experiment, result: TuningResult, plant: Plant |
             notes.append(caveat)
         n = pred.step_y.size if pred.step_y is not None else data.n
         size = float(np.ptp(data.r)) / (2 if np.min(data.r) < 0 < np.max(data.r) else 1) or 1.0
-        truth, true_y = true_figures(plant, result, n, size, truth_seed)
+        truth, true_y = true_figures(plant, result, n, size, truth_seed, float(np.asarray(raw.r)[0]),
+                                     runs=max(1, min(truth_runs, TRUTH_RUNS)))
         g = plant.linear_model()
         if g is not None and result.loop.compensator is None:
             margins = margins if margins is not None else loop_margins(g, result.loop.feedback)

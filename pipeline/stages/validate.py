@@ -243,7 +243,7 @@ def validate(plant: Plant, raw: Experiment, data: Experiment, result: TuningResu
     found = None
     if method is not None:  # (predicted from the data before the validation run checks it)
         found = check(method, data, result, plant, predictor, streams.prediction(), theta0, streams.truth(), margins,
-                      raw=raw, m=m)
+                      raw=raw, m=m, truth_runs=repeats)
         metrics.update(found.metrics)
         notes.extend(found.notes)
         if found.prediction is not None:

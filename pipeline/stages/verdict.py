@@ -31,11 +31,15 @@ from typing import Any
 import numpy as np
 
 from methods.core.results import TuningResult
+from methods.predict.virtual import noise_level
 from pipeline.config.schema import VERDICTS
 from pipeline.stages.prediction import band_text, described
 
 #: Worst first.
 RANK = {"unstable": 3, "suspect": 2, "no_better": 1, "improved": 0}
+#: A method's virtual response may miss the validated loop by the 2 % band plus this many times
+#: the data's noise (which the virtual response carries) before the run is suspect.
+VIRTUAL_NOISE = 4.0
 
 
 @dataclass(frozen=True)
@@ -52,7 +56,7 @@ class Verdict:
 
 def judge(metrics: Mapping[str, float], result: TuningResult | None, loop: Any, data: Any,
           input_range: tuple[float, float] | None, theta0: np.ndarray | None, method_name: str,
-          dead_zone: bool = False, linear: bool = True) -> Verdict:
+          dead_zone: bool = False, linear: bool = True, expected: np.ndarray | None = None) -> Verdict:
     """The verdict of a completed run from its figures.
 
     Parameters
@@ -74,6 +78,10 @@ def judge(metrics: Mapping[str, float], result: TuningResult | None, loop: Any, 
     linear : bool
         Whether the simulated plant is linear: the data-based prediction assumes it, so only then is
         its miss a reason (on a nonlinear plant the miss is a note beside the plant's caveat).
+    expected : ndarray or None
+        M r over the validation run's reference, what the loop is asked to do: the output is
+        said to hardly move against its range (a slow M asks little of a broadband reference),
+        else against the reference's.
     """
     found: dict[str, list[str]] = {v: [] for v in VERDICTS}
     m = metrics
@@ -83,7 +91,7 @@ def judge(metrics: Mapping[str, float], result: TuningResult | None, loop: Any, 
                                  f"{m.get('closed_loop_pole_radius', float('nan')):.6f})")
     if m.get("predicted_stable") == 0.0 and recorded:  # (a simulator's run outranks the prediction)
         found["unstable"].append("predicted unstable from the data")
-    _movement(found, data, loop, dead_zone)
+    _movement(found, data, loop, dead_zone, expected)
     if loop is not None and input_range is not None and np.all(np.isfinite(loop.u)):
         lo, hi = input_range
         span = hi - lo
@@ -95,11 +103,15 @@ def judge(metrics: Mapping[str, float], result: TuningResult | None, loop: Any, 
     if m.get("feasible") == 0.0:
         found["suspect"].append("no candidate met every constraint of the method (the least infeasible one is used)")
     if "virtual_error_max" in m and data is not None:
+        # the virtual response carries the data's noise: a miss counts beyond the 2 % band of the
+        # step plus four times that noise (the largest excursion of a noisy record)
         step = float(np.ptp(data.r)) or 1.0
-        if m["virtual_error_max"] > 0.02 * step:
+        noise = VIRTUAL_NOISE * noise_level(data.average()[1])
+        if m["virtual_error_max"] > 0.02 * step + noise:
             found["suspect"].append("the method's prediction misses the validated loop by "
-                                    f"{m['virtual_error_max']:.3g} "
-                                    f"(more than the 2 % band of the step)")
+                                    f"{m['virtual_error_max']:.3g} (more than the 2 % band of the step"
+                                    + (f" and {VIRTUAL_NOISE:g} times the data's noise, {noise:.3g} in all)"
+                                       if noise else ")"))
     if m.get("prediction_missed") and linear:
         found["suspect"].append("the data-based prediction misses the validated loop beyond the tolerances (see "
                                 "the notes): do not trust it for this plant without a validation run")
@@ -119,20 +131,25 @@ def prediction_line(m: Mapping[str, float]) -> str:
     return described(m) or "nothing predicted"
 
 
-def _movement(found: dict, data: Any, loop: Any, dead_zone: bool) -> None:
+def _movement(found: dict, data: Any, loop: Any, dead_zone: bool, expected: np.ndarray | None = None) -> None:
     """The output hardly moves in a closed loop (where y and r share a unit): the plant never left
-    its dead zone (a plant with one), or the loop barely responds."""
+    its dead zone (a plant with one), or the loop barely responds. Measured against what the loop
+    is asked to do, M r (``expected``) where it is known for that reference, else r."""
     closed = data is not None and (data.meta or {}).get("loop") == "closed"
     for what, exp in (("initial experiment", data if closed else None), ("validation run", loop)):
         if exp is None or not np.all(np.isfinite(exp.y)):
             continue
+        asked = expected if expected is not None and loop is not None and np.shape(exp.r) == np.shape(loop.r) \
+            and np.array_equal(exp.r, loop.r) else None
         # (ranges from the rest at 0 the loop starts from: a step at the first sample moves r from 0)
-        ref, out = float(np.ptp(np.r_[0.0, exp.r])), float(np.ptp(np.r_[0.0, exp.y]))
+        ref = float(np.ptp(np.r_[0.0, exp.r if asked is None else asked]))
+        out = float(np.ptp(np.r_[0.0, exp.y]))
         if ref > 0 and out < 0.05 * ref:
             why = ": the plant may never have left its dead zone" if dead_zone else \
                 ": the loop barely responds to its reference (its figures say little)"
-            found["suspect"].append(f"the output hardly moves in the {what} (range {out:.3g} against the "
-                                    f"reference's {ref:.3g}){why}")
+            against = "the reference's" if asked is None else "the reference model's response's"
+            found["suspect"].append(f"the output hardly moves in the {what} (range {out:.3g} against "
+                                    f"{against} {ref:.3g}){why}")
 
 
 def _search(found: dict, result: TuningResult, theta0: np.ndarray | None) -> None:
@@ -153,8 +170,12 @@ def _comparison(found: dict, m: Mapping[str, float]) -> None:
             found["no_better"].append(f"J = {j:.4g} is not below the initial controller's J0 = {m['J0']:.4g}")
         return
     ts, ts0 = m.get("settling_time_s"), m.get("initial_settling_time_s")
-    if ts is not None and ts0 is not None and ts >= ts0:
-        found["no_better"].append(f"settling time {ts:.3g} s is not below the initial controller's {ts0:.3g} s")
+    if ts is not None and ts0 is not None:
+        if ts >= ts0:
+            found["no_better"].append(f"settling time {ts:.3g} s is not below the initial controller's {ts0:.3g} s")
+    elif j is None:  # (no criterion, no settling times to compare: nothing shows it better)
+        found["suspect"].append("nothing shows the tuned loop better than the initial one: no J (J0 negligible, or "
+                                "no reference model) and no settling times to compare")
 
 
 def _evidence(found: dict, m: Mapping[str, float], method_name: str) -> None:

@@ -324,15 +324,19 @@ def study(family: str = "g", plants=None, kinds=None, seeds=range(10), predictor
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="ddtune-prediction-study", description=__doc__.split("\n")[0])
-    parser.add_argument("--family", default="g", choices=list(FAMILIES))
-    parser.add_argument("--plants", nargs="+", default=None)
-    parser.add_argument("--kinds", nargs="+", default=None, choices=["closed_square", "open_prbs"])
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--predictor", default="auto")
-    parser.add_argument("--jobs", type=int, default=1)
-    parser.add_argument("--figure", type=Path, default=None)
-    parser.add_argument("--csv", type=Path, default=None)
+    parser = argparse.ArgumentParser(prog="ddtune-prediction-study",
+                                     description=" ".join(__doc__.split("\n\n")[0].split()))
+    parser.add_argument("--family", default="g", choices=list(FAMILIES),
+                        help="g: G1-G9 behind a 0.2 s delay; extended: resonant, non-minimum-phase, integrating, "
+                             "dead-time and stiff plants (default: g)")
+    parser.add_argument("--plants", nargs="+", default=None, help="a subset of the family's plants")
+    parser.add_argument("--kinds", nargs="+", default=None, choices=["closed_square", "open_prbs"],
+                        help="the experiments (default: both)")
+    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per plant and experiment (default: 10)")
+    parser.add_argument("--predictor", default="auto", help="validate.predictor (default: auto)")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib)")
+    parser.add_argument("--figure", type=Path, default=None, help="write the predicted-vs-true figure here")
+    parser.add_argument("--csv", type=Path, default=None, help="write one row per predicted controller here")
     args = parser.parse_args(argv)
     fam = FAMILIES[args.family]
     unknown = sorted(set(args.plants or ()) - set(fam.plants))
