@@ -41,8 +41,32 @@ def interrupted() -> None:
     sys.exit(130)
 
 
+def refused_override(args: list[str]) -> str | None:
+    """The first command-line override that would make Hydra instantiate a callable the project does
+    not offer, as one line naming its key; None if there is none. Hydra instantiates its callbacks
+    before any of the project's code runs, so they are screened here: a ``_target_`` given on the
+    command line (``plant._target_=builtins.dict``, ``validate.reference={_target_: builtins.open, ...}``)
+    and any change of ``hydra.callbacks`` are refused; groups are chosen by option (``plant=g1``)."""
+    for arg in args:
+        key, eq, value = arg.partition("=")
+        if not eq or key.startswith("-"):
+            continue
+        name = key.lstrip("+~")
+        if name.split("@")[0].startswith("hydra.callbacks") or name.startswith("hydra/callbacks"):
+            return f"{name}: the run's callbacks cannot be changed from the command line"
+        if name.split(".")[-1] == "_target_" or "_target_" in value:
+            return (f"{name}: a _target_ cannot be given on the command line (it would instantiate any "
+                    "callable); choose a group option instead, e.g. plant=g1")
+    return None
+
+
 def run() -> None:
-    """``python -m pipeline`` and ``ddtune``: SIGTERM handled as SIGINT, both ending in :func:`interrupted`."""
+    """``python -m pipeline`` and ``ddtune``: SIGTERM handled as SIGINT, both ending in :func:`interrupted`.
+    Overrides that name a callable are refused first (:func:`refused_override`), with exit code 1."""
+    refused = refused_override(sys.argv[1:])
+    if refused:
+        print(f"error: {refused}", file=sys.stderr, flush=True)
+        sys.exit(1)
 
     def terminate(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt

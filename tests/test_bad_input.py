@@ -122,8 +122,44 @@ CASES = {
                         "method.filter: a nested _target_ ('shutil.copyfile') is not allowed"),
     "nested _target_ deeper": (["+plant.extra={inner:{_target_:os.system,command:ls}}"],
                                "plant.extra.inner: a nested _target_ ('os.system') is not allowed"),
+    "a group's _target_ outside the project": (["plant._target_=builtins.dict"],
+                                                "plant._target_: 'builtins.dict' is not one of the project's classes"),
+    "validate.reference naming a callable": (["validate.reference={_target_:builtins.open,file:x,mode:w}"],
+                                             "validate.reference._target_: 'builtins.open' is not one of the project's "
+                                             "classes"),
+    "a nested _target_ in a run key": (["+acquire.extra={_target_:os.system,command:ls}"],
+                                       "acquire.extra: a nested _target_ ('os.system') is not allowed"),
     "delay not whole samples": (["plant.delay_s=0.005"], "plant.delay_s: 0.005 s is not a whole number of samples"),
 }
+
+
+@pytest.mark.parametrize("override", [
+    "+hydra.callbacks.x={_target_:shutil.copyfile,src:a,dst:b}",
+    "hydra.callbacks.pipeline._target_=shutil.copyfile",
+    "plant._target_=builtins.dict",
+    "validate.reference={_target_:builtins.open,file:x,mode:w}",
+])
+def test_a_command_line_callable_is_refused_before_hydra_runs_anything(override):
+    """Hydra instantiates its callbacks before the project's code: the entry point refuses a
+    _target_ or a callbacks change on the command line, in one line naming the key."""
+    from pipeline.__main__ import refused_override
+
+    said = refused_override(["plant=g1", override])
+    key = override.lstrip("+").partition("=")[0]
+    assert said is not None and said.startswith(key + ": "), said
+    assert refused_override(["plant=g1", "method=vrft", "+plant.seed=3", "-m"]) is None
+
+
+@pytest.mark.cli
+def test_a_callback_added_on_the_command_line_never_runs(tmp_path):
+    import subprocess
+    import sys
+
+    (tmp_path / "a").write_text("data")
+    res = subprocess.run([sys.executable, "-m", "pipeline", "+hydra.callbacks.x={_target_:shutil.copyfile,src:a,dst:b}"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 1 and not (tmp_path / "b").exists()
+    assert res.stderr.strip() == "error: hydra.callbacks.x: the run's callbacks cannot be changed from the command line"
 
 
 @pytest.mark.parametrize("name", list(CASES))

@@ -322,3 +322,37 @@ def test_the_docs_name_every_fault():
     section = text.split("## Failure behaviour", 1)[1].split("\n## ", 1)[0]
     for fault in ("simultaneous", "server", "SIGTERM", "kill -9", "full", "tracking.required", "KILLED"):
         assert fault in section, fault
+
+
+def test_a_write_killed_mid_commit_is_rolled_back_not_left_for_good(tmp_path):
+    """A process killed inside a store transaction leaves a hot journal (its pages already spilled
+    into the database): a read-only open then fails "attempt to write a readonly database" on every
+    later launch. check_store rolls it back with a read-write open; the committed rows remain."""
+    import sqlite3
+    import subprocess
+    import sys
+
+    from pipeline.tracking.store import check_store
+
+    db = tmp_path / "mlflow.db"
+    con = sqlite3.connect(db)
+    con.execute("create table runs(x)")
+    con.execute("insert into runs values (1)")
+    con.commit()
+    con.close()
+    killed = ("import os, sqlite3\n"
+              f"con = sqlite3.connect({str(db)!r}, isolation_level=None)\n"
+              "con.execute('pragma cache_size=1'); con.execute('begin exclusive')\n"
+              "for i in range(20000): con.execute('insert into runs values (?)', (i,))\n"
+              "os._exit(9)\n")
+    subprocess.run([sys.executable, "-c", killed], check=False, timeout=60)
+    assert (tmp_path / "mlflow.db-journal").stat().st_size > 0
+
+    def count() -> int:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as ro:
+            return ro.execute("select count(*) from runs").fetchone()[0]
+
+    with pytest.raises(sqlite3.OperationalError, match="readonly"):
+        count()
+    check_store(db)
+    assert count() == 1

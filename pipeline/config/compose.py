@@ -27,7 +27,7 @@ from methods.core.seeds import Streams
 from methods.core.step import period_of, step_index, step_segment
 from methods.core.transfer import DiscreteTF
 from methods.optim.base import NoSearch, Solver
-from pipeline.config.schema import Settings, refuse_nested_targets
+from pipeline.config.schema import Settings, allowed_target, refuse_nested_targets
 from pipeline.data.recorded import RecordedData
 from pipeline.data.sources import Signal
 from plants.base import Plant
@@ -89,6 +89,7 @@ def instantiate_group(cfg: DictConfig, group: str, **kwargs: Any) -> Any:
         raise ConfigError(group, "missing config group")
     if "_target_" not in node:
         raise ConfigError(group, "has no _target_")
+    allowed_target(node.get("_target_"), f"{group}._target_")
     strip = PIPELINE_KEYS.get(group.split(".")[-1], ())
     if any(k in node for k in strip):
         node = OmegaConf.masked_copy(node, [k for k in node if k not in strip])

@@ -25,6 +25,7 @@ __all__ = [
     "Settings",
     "TrackingSettings",
     "ValidateSettings",
+    "allowed_target",
     "check_settings",
     "lenient_failing",
     "lenient_tracking",
@@ -206,11 +207,33 @@ def check_settings(cfg: Mapping[str, Any]) -> Settings:
                                         f"{', '.join(sorted(known - set(OTHER_KEYS)))}")
     for group in GROUPS:
         refuse_nested_targets(cfg.get(group), group)
+    for top in sorted(set(cfg) - set(GROUPS) - {"hydra"}, key=str):  # (validate.reference: a group of its own)
+        value = cfg.get(top)
+        if top == "validate" and isinstance(value, Mapping):
+            refuse_nested_targets({k: v for k, v in value.items() if k != "reference"}, top, own=False)
+            refuse_nested_targets(value.get("reference"), "validate.reference")
+        else:
+            refuse_nested_targets(value, str(top), own=False)
     return Settings(seed=checks.whole(cfg.get("seed", 0), "seed", 0), acquire=acquire_settings(cfg),
                     validate=validate_settings(cfg), tracking=tracking_settings(cfg),
                     plots=checks.boolean(cfg.get("plots", True), "plots"),
                     artifacts=checks.choice(cfg.get("artifacts", "all"), "artifacts", ARTIFACTS),
                     strict=checks.boolean(cfg.get("strict", False), "strict"), fail_on=fail_on(cfg))
+
+
+#: The packages whose classes a group's own ``_target_`` may name: the project's (a user's new
+#: method or plant lives in them too). Anything else (``builtins.open``, ``shutil.copyfile``) is refused.
+TARGET_PACKAGES = ("plants.", "methods.", "pipeline.")
+
+
+def allowed_target(target: Any, key: str) -> str:
+    """A group's own ``_target_``, refused unless it names a class of the project's packages."""
+    if not isinstance(target, str) or not target.startswith(TARGET_PACKAGES) or not target.replace(".", "").replace(
+            "_", "").isalnum():
+        raise ConfigError(key, f"{target!r} is not one of the project's classes (a _target_ must name a class in "
+                               f"{', '.join(p.rstrip('.') for p in TARGET_PACKAGES)}; choose a group option instead, "
+                               "e.g. plant=g1)")
+    return target
 
 
 def refuse_nested_targets(value: Any, key: str, own: bool = True) -> None:

@@ -81,11 +81,23 @@ def store_lock(uri: str):
 
 def check_store(db: Path) -> None:
     """Repair or refuse a store left half-created by an interrupted schema migration (a leftover
-    ``_alembic_tmp_*`` table): an empty one is removed and created again, one with runs refused."""
+    ``_alembic_tmp_*`` table): an empty one is removed and created again, one with runs refused.
+    A write interrupted mid-commit (a leftover hot ``-journal``) is rolled back first."""
     import sqlite3
 
     if not db.exists():
         return
+    journal = db.with_name(db.name + "-journal")
+    if journal.exists() and journal.stat().st_size > 0:
+        # a write interrupted mid-commit (a killed job, a full disk) left a hot journal: a read-write
+        # connection rolls it back on its first read (a read-only one cannot, and every later
+        # open fails "attempt to write a readonly database")
+        con = sqlite3.connect(db)
+        try:
+            con.execute("select count(*) from sqlite_master").fetchone()
+        finally:
+            con.close()
+        log.warning("the store %s had an interrupted write (a leftover %s): rolled back", db, journal.name)
     with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
         tables = {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
         leftovers = sorted(t for t in tables if t.startswith("_alembic_tmp_"))
