@@ -176,6 +176,9 @@ def _delay_samples(delay_s, ts: float) -> int:
     """``delay_s`` as a whole number of samples (an error naming ``delay_s`` otherwise)."""
     v = checks.nonnegative(delay_s, "delay_s", unit="seconds")
     d = int(round(v / ts))
+    if d > checks.LIMITS["delay_samples"]:
+        raise ConfigError("delay_s", f"{delay_s} s is {d:,} samples of {ts} s, above the limit of "
+                                     f"{checks.LIMITS['delay_samples']:,} (choose a longer sample_time)")
     if abs(d * ts - v) > 1e-9 * max(1.0, v):
         raise ConfigError("delay_s", f"{delay_s} s is not a whole number of samples of {ts} s")
     return d

@@ -57,10 +57,10 @@ CASES = {
     "prefilter for an online method": (["method=frit_rls", "+method.prefilter=[remove_offset]",
                                         "acquire.initial_params={KP:1,KI:1,KD:0}"],
                                        "method.prefilter: frit_rls tunes inside the loop"),
-    "zero repeats": (["acquire.repeats=0"], "acquire.repeats: must be a whole number >= 1"),
+    "zero repeats": (["acquire.repeats=0"], "acquire.repeats: must be a whole number in [1, 1000]"),
     "a method that cannot use the data": (["method=vtiger", "data=sinusoid"],
                                           "data: vtiger tunes from step-response data, and data=sinusoid is not a step"),
-    "zero validation repeats": (["validate.repeats=0"], "validate.repeats: must be a whole number >= 1"),
+    "zero validation repeats": (["validate.repeats=0"], "validate.repeats: must be a whole number in [1, 1000]"),
     # sizes beyond what a run can hold, and values that overflow
     "huge sampling time": (["plant.sample_time=1e308"], "plant.sample_time: 1e+308 s is outside [1e-07, 10000] s"),
     "tiny sampling time": (["plant.sample_time=1e-9"], "plant.sample_time: 1e-09 s is outside [1e-07, 10000] s"),
@@ -73,13 +73,13 @@ CASES = {
     "unstable data filter": (["data.filter={num:[1],den:[1,-1.5],ts:0.01}"],
                              "data.filter: the filter is unstable (pole radius 1.5)"),
     # the run's own keys: types and ranges (pipeline.config.schema, methods.core.checks)
-    "text repeats": (["acquire.repeats=abc"], "acquire.repeats: must be a whole number >= 1, got 'abc'"),
-    "fractional repeats": (["acquire.repeats=1.5"], "acquire.repeats: must be a whole number >= 1, got 1.5"),
+    "text repeats": (["acquire.repeats=abc"], "acquire.repeats: must be a whole number in [1, 1000], got 'abc'"),
+    "fractional repeats": (["acquire.repeats=1.5"], "acquire.repeats: must be a whole number in [1, 1000], got 1.5"),
     "text warm-up": (["acquire.warmup_s=abc"], "acquire.warmup_s: must be a non-negative number of seconds, got 'abc'"),
     "negative warm-up": (["acquire.warmup_s=-1"], "acquire.warmup_s: must be a non-negative number of seconds, got -1"),
     "gains not a mapping": (["acquire.initial_params=[1,2,3]"], "acquire.initial_params: must be named gains"),
-    "negative validation repeats": (["validate.repeats=-1"], "validate.repeats: must be a whole number >= 1, got -1"),
-    "text validation repeats": (["validate.repeats=two"], "validate.repeats: must be a whole number >= 1, got 'two'"),
+    "negative validation repeats": (["validate.repeats=-1"], "validate.repeats: must be a whole number in [1, 1000], got -1"),
+    "text validation repeats": (["validate.repeats=two"], "validate.repeats: must be a whole number in [1, 1000], got 'two'"),
     "unknown predictor": (["validate.predictor=oracle"], "validate.predictor: must be one of auto, virtual, periodic, spectral, parametric, none, got 'oracle'"),
     "validation reference not a mapping": (["validate.reference=7"], "validate.reference: must be a data-source config"),
     "text seed": (["seed=abc"], "seed: must be a whole number >= 0, got 'abc'"),
@@ -95,9 +95,9 @@ CASES = {
     # solver settings name their own key
     "text PSO inertia": (["method=vtiger", "optimiser=pso", "optimiser.w=abc"], "optimiser.w: must be a non-negative number, got 'abc'"),
     "text PSO particles": (["method=vtiger", "optimiser=pso", "optimiser.n_particles=abc"],
-                           "optimiser.n_particles: must be a whole number >= 2, got 'abc'"),
+                           "optimiser.n_particles: must be a whole number in [2, 10000], got 'abc'"),
     "one PSO particle": (["method=vtiger", "optimiser=pso", "optimiser.n_particles=1"],
-                         "optimiser.n_particles: must be a whole number >= 2, got 1"),
+                         "optimiser.n_particles: must be a whole number in [2, 10000], got 1"),
     "text CMA-ES step": (["method=mvrft", "optimiser=cmaes", "optimiser.sigma0=abc"],
                          "optimiser.sigma0: must be a positive number, got 'abc'"),
     "zero CMA-ES step": (["method=mvrft", "optimiser=cmaes", "optimiser.sigma0=0"], "optimiser.sigma0: must be a positive number, got 0"),
@@ -116,7 +116,7 @@ CASES = {
     "FIR without gains in closed loop": (["controller=fir", "controller.order=0"],
                                          "acquire.initial_params: a closed-loop experiment needs the initial controller's "
                                          "gains, and the controller group gives none"),
-    "negative FIR order": (["controller=fir", "controller.order=-1"], "controller.order: must be a whole number >= 0"),
+    "negative FIR order": (["controller=fir", "controller.order=-1"], "controller.order: must be a whole number in [0, 1000]"),
     # config values are data, never callables
     "nested _target_": (["method.filter={_target_:shutil.copyfile,src:a,dst:b}"],
                         "method.filter: a nested _target_ ('shutil.copyfile') is not allowed"),
@@ -130,6 +130,18 @@ CASES = {
     "a nested _target_ in a run key": (["+acquire.extra={_target_:os.system,command:ls}"],
                                        "acquire.extra: a nested _target_ ('os.system') is not allowed"),
     "delay not whole samples": (["plant.delay_s=0.005"], "plant.delay_s: 0.005 s is not a whole number of samples"),
+    # sizes are bounded before anything is allocated (no hang, no MemoryError without a key)
+    "delay of 6000 samples": (["plant.delay_s=60"], "plant.delay_s: 60 s is 6,000 samples of 0.01 s, above the limit "
+                                                    "of 1,000"),
+    "a million repeats": (["acquire.repeats=1e6"], "acquire.repeats: must be a whole number in [1, 1000]"),
+    "a million validation repeats": (["validate.repeats=1e6"], "validate.repeats: must be a whole number in [1, 1000]"),
+    "repeats beyond the samples' limit": (["acquire.repeats=999", "data.duration=200"],
+                                          "acquire.repeats: 999 runs of 20,000 samples are 19,980,000 samples"),
+    "a warm-up of 1e9 s": (["acquire.warmup_s=1e9"], "acquire.warmup_s: 1e+09 s is 100,000,000,000 samples"),
+    "FIR of order 100000": (["controller=fir", "controller.order=100000"],
+                            "controller.order: must be a whole number in [0, 1000]"),
+    "ten million particles": (["method=vtiger", "optimiser.n_particles=1e7"],
+                              "optimiser.n_particles: must be a whole number in [2, 10000]"),
 }
 
 

@@ -71,6 +71,18 @@ def nonnegative(value: Any, key: str, unit: str = "") -> float:
     return number(value, key, 0.0, unit=unit)
 
 
+#: Upper bounds of the size keys, checked before anything is allocated: beyond them a run would
+#: exhaust memory or run for hours (and no experiment of this field needs more).
+LIMITS = {
+    "delay_samples": 1_000,       # plant.delay_s / plant.sample_time: the loop's polynomials grow with it
+    "repeats": 1_000,             # acquire.repeats, validate.repeats
+    "warmup_samples": 10_000_000,  # acquire.warmup_s / plant.sample_time, and all runs together (repeats)
+    "fir_order": 1_000,           # controller.order
+    "particles": 10_000,          # optimiser.n_particles, optimiser.popsize
+    "iterations": 1_000_000,      # optimiser.iters, optimiser.max_iter
+}
+
+
 def whole(value: Any, key: str, low: int | None = None, high: int | None = None, unit: str = "") -> int:
     """A whole number within [low, high] (an integral float such as 3.0 is accepted)."""
     integral = _is_number(value) and float(value).is_integer()

@@ -253,7 +253,7 @@ def pid(ts: float, form: str = "backward", terms: str = "PID", tau: float = 0.1,
 
 def fir(ts: float, order: int = 2, prefix: str = "a", bounds: Mapping[str, Any] | None = None) -> LinearController:
     """FIR controller a₀ + a₁z⁻¹ + … + a_n z⁻ⁿ (``order`` + 1 parameters)."""
-    checks.whole(order, "order", 0)
+    checks.whole(order, "order", 0, checks.LIMITS["fir_order"])
     names = tuple(f"{prefix}{i}" for i in range(order + 1))
     return LinearController(tuple(DiscreteTF.delay(i, ts) for i in range(order + 1)), names, kind="fir",
                             bounds=Bounds.from_config(bounds, names))

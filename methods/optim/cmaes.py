@@ -40,8 +40,8 @@ class CMAES(Solver):
                  tolfun: float = 1e-11, tolx: float = 1e-11, seed: int = 0):
         super().__init__(seed)
         self.sigma0 = checks.positive(sigma0, "sigma0")
-        self.popsize = checks.optional(checks.whole, popsize, "popsize", 2)
-        self.max_iter = checks.whole(max_iter, "max_iter", 1)
+        self.popsize = checks.optional(checks.whole, popsize, "popsize", 2, checks.LIMITS["particles"])
+        self.max_iter = checks.whole(max_iter, "max_iter", 1, checks.LIMITS["iterations"])
         self.tolfun = checks.nonnegative(tolfun, "tolfun")
         self.tolx = checks.nonnegative(tolx, "tolx")
 

@@ -41,8 +41,8 @@ class PSO(Solver):
     def __init__(self, n_particles: int = 40, iters: int = 60, c1: float = 0.5, c2: float = 0.3, w: float = 0.9,
                  seed: int = 0):
         super().__init__(seed)
-        self.n_particles = checks.whole(n_particles, "n_particles", 2)
-        self.iters = checks.whole(iters, "iters", 1)
+        self.n_particles = checks.whole(n_particles, "n_particles", 2, checks.LIMITS["particles"])
+        self.iters = checks.whole(iters, "iters", 1, checks.LIMITS["iterations"])
         self.options = {key: checks.nonnegative(value, key) for key, value in (("c1", c1), ("c2", c2), ("w", w))}
 
     def _solve(self, problem: Problem, progress: Progress | None) -> OptimResult:

@@ -140,7 +140,7 @@ def acquire_settings(cfg: Mapping[str, Any]) -> AcquireSettings:
                            initial_params=None if gains is None else dict(gains), initial_params_key=key,
                            warmup_s=checks.optional(checks.nonnegative, node.get("warmup_s", 0.0), "acquire.warmup_s",
                                                     unit="seconds") or 0.0,
-                           repeats=checks.whole(node.get("repeats", 1), "acquire.repeats", 1))
+                           repeats=checks.whole(node.get("repeats", 1), "acquire.repeats", 1, checks.LIMITS["repeats"]))
 
 
 def validate_settings(cfg: Mapping[str, Any]) -> ValidateSettings:
@@ -148,7 +148,9 @@ def validate_settings(cfg: Mapping[str, Any]) -> ValidateSettings:
     reference = checks.optional(checks.mapping, node.get("reference"), "validate.reference",
                                 "a data-source config or null")
     predictor = node.get("predictor", "auto")
-    return ValidateSettings(reference=reference, repeats=checks.whole(node.get("repeats", 1), "validate.repeats", 1),
+    return ValidateSettings(reference=reference,
+                            repeats=checks.whole(node.get("repeats", 1), "validate.repeats", 1,
+                                                 checks.LIMITS["repeats"]),
                             predictor=checks.choice("none" if predictor is None else predictor, "validate.predictor",
                                                     PREDICTORS))
 
