@@ -14,6 +14,7 @@ or server that cannot be used leaves the job untracked with one warning line
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import signal
 import sys
@@ -80,7 +81,9 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
     except OSError as err:  # a full or read-only disk: the run fails, in one line, and MLflow says so
         status, error = "failed", f"could not write the results to {ctx.out_dir}: {err.strerror or err}"
         doc = {**doc, "status": status, "error": error}
-        files = []
+        files = [f for f in (ctx.out_dir / artifacts.SUMMARY,) if f.exists()]
+        with contextlib.suppress(OSError):  # (the summary already written says ok: it is corrected if it can be)
+            artifacts.write_json(ctx.out_dir / artifacts.SUMMARY, doc)
         log.error("run failed: %s", error)
     if tracker is not None:
         try:

@@ -356,3 +356,27 @@ def test_a_write_killed_mid_commit_is_rolled_back_not_left_for_good(tmp_path):
         count()
     check_store(db)
     assert count() == 1
+
+
+@pytest.mark.cli
+def test_a_full_disk_fails_the_run_and_leaves_no_half_file(tmp_path):
+    """A file-size limit of 40 KiB (a full disk, as the process sees it): the experiment's CSV cannot
+    be written whole. The run exits 1 with one line, its summary says failed, and no file is half
+    written (each is written to a temporary name and renamed)."""
+    import json
+    import resource
+    import subprocess
+    import sys
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (40 * 1024, 40 * 1024))
+
+    out = tmp_path / "run"
+    res = subprocess.run([sys.executable, "-m", "pipeline", "plant=g1", "method=vrft", "tracking.enabled=false",
+                          f"hydra.run.dir={out}"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                         preexec_fn=limit)
+    assert res.returncode == 1, res.stderr[-2000:]
+    assert f"error: could not write the results to {out}: File too large" in res.stderr
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["status"] == "failed" and doc["error"].startswith("could not write the results")
+    assert not list(out.glob("*.tmp")) and not (out / "experiment.csv").exists()

@@ -89,8 +89,16 @@ def sample_time(t: np.ndarray, key: str) -> float:
 
 
 def write_csv(path: Path, columns: Mapping[str, np.ndarray], digits: int = 17) -> Path:
-    """A CSV with ``digits`` significant digits (17: read back exactly, as recorded data)."""
+    """A CSV with ``digits`` significant digits (17: read back exactly, as recorded data), written
+    to a temporary name and renamed: complete or absent."""
     import pandas as pd
 
-    pd.DataFrame({k: np.asarray(v) for k, v in columns.items()}).to_csv(path, index=False, float_format=f"%.{digits}g")
+    tmp = path.with_name(path.name + ".tmp")  # (atomic: a full disk leaves no half file)
+    try:
+        pd.DataFrame({k: np.asarray(v) for k, v in columns.items()}).to_csv(tmp, index=False,
+                                                                           float_format=f"%.{digits}g")
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path

@@ -77,7 +77,8 @@ def write_outputs(out_dir: Path, job: JobState, doc: Mapping[str, Any], error: s
                   figures: bool = True, minimal: bool = False) -> list[Path]:
     """summary.json first (so a finished result is never lost), then data, controller and (unless
     ``figures`` is false: ``plots=false``) the figures; ``minimal`` (``artifacts=minimal``): the
-    summary and the controller only."""
+    summary and the controller only. Each file is complete or absent; a file that cannot be written
+    raises OSError (the run then fails, and its summary says so)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [write_json(out_dir / SUMMARY, doc)]
     try:
@@ -104,6 +105,8 @@ def write_outputs(out_dir: Path, job: JobState, doc: Mapping[str, Any], error: s
             files.append(write_csv(out_dir / "validation.csv", cols, digits=10))  # (for plots, not re-tuning)
         if figures:
             files.extend(plots.figures(out_dir, job, doc))
-    except Exception as err:  # noqa: BLE001 - artifacts are extras; the summary is already safe
-        log.warning("could not write all artifacts: %s", one_line(err))
+    except OSError:
+        raise
+    except Exception as err:  # a figure that cannot be drawn is a result not written, as a full disk is
+        raise OSError(f"{type(err).__name__}: {one_line(err)}") from err
     return files

@@ -34,9 +34,17 @@ def _figure(rows: int):
 
 
 def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=72)
-    plt.close(fig)
+    """Save atomically (a temporary file renamed over ``path``): a full disk leaves no half figure."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        fig.tight_layout()
+        fig.savefig(tmp, dpi=72, format=path.suffix.lstrip(".") or "png")
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
     return path
 
 
