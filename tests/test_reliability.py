@@ -380,3 +380,26 @@ def test_a_full_disk_fails_the_run_and_leaves_no_half_file(tmp_path):
     doc = json.loads((out / "summary.json").read_text())
     assert doc["status"] == "failed" and doc["error"].startswith("could not write the results")
     assert not list(out.glob("*.tmp")) and not (out / "experiment.csv").exists()
+
+
+def test_a_server_beyond_loopback_needs_expose_and_warns(capsys, monkeypatch, tmp_path):
+    """The tracking API has no authentication: --host 0.0.0.0 alone is refused in one line, before
+    any server starts; with --expose it warns (the server start itself is stubbed here)."""
+    from pipeline.tracking import server
+
+    assert server.main(["--host", "0.0.0.0", "--port", "5999"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: --host: 0.0.0.0 serves the tracking API, which has no authentication") and \
+        "--expose" in err
+
+    class Started(Exception):
+        pass
+
+    def popen(*args, **kwargs):
+        raise Started
+
+    monkeypatch.setattr(subprocess, "Popen", popen)
+    monkeypatch.setattr(server, "port_free", lambda host, port: True)
+    with pytest.raises(Started):
+        server.main(["--host", "0.0.0.0", "--expose", "--port", "5999", "--root", str(tmp_path)])
+    assert "has no authentication: every machine that reaches the port" in capsys.readouterr().err

@@ -7,8 +7,9 @@ machine::
 
     export MLFLOW_TRACKING_URI=http://127.0.0.1:5000
 
-It runs until Ctrl-C or SIGTERM, and stops the server with it. ``--host 0.0.0.0`` serves the other
-machines of a cluster (give ``--allowed-hosts`` the names they use to reach it).
+It runs until Ctrl-C or SIGTERM, and stops the server with it. ``--host 0.0.0.0 --expose`` serves the
+other machines of a cluster (give ``--allowed-hosts`` the names they use to reach it); without
+``--expose`` a bind beyond loopback is refused, since the API has no authentication.
 """
 
 from __future__ import annotations
@@ -48,8 +49,15 @@ def answers(uri: str, timeout: float = 1.0) -> bool:
         return False
 
 
+#: Interfaces that only this machine reaches.
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
 def port_free(host: str, port: int) -> bool:
+    """Whether ``host:port`` can be listened on (a port held only by connections in TIME_WAIT, as
+    after a server stopped mid-sweep, is free: the server binds with SO_REUSEADDR as well)."""
     with socket.socket() as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             sock.bind((host, port))
         except OSError:
@@ -68,6 +76,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--artifacts-destination", default=None, help="default: <root>/artifacts")
     ap.add_argument("--workers", type=int, default=2, help="server worker processes")
     ap.add_argument("--allowed-hosts", default=None, help="Host headers the server accepts (MLflow's check)")
+    ap.add_argument("--expose", action="store_true",
+                    help="confirm a --host other than loopback: the tracking API has no authentication, so every "
+                         "machine that reaches the port can read and write every run")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds to wait for the server to answer")
     return ap.parse_args(argv)
 
@@ -77,6 +88,14 @@ def main(argv: list[str] | None = None) -> int:
     root = Path(args.root).resolve()
     backend = args.backend_store_uri or f"sqlite:///{root / 'mlflow.db'}"
     artifacts = Path(args.artifacts_destination).resolve() if args.artifacts_destination else root / "artifacts"
+    if args.host not in LOOPBACK and not args.expose:
+        print(f"error: --host: {args.host} serves the tracking API, which has no authentication, to every machine "
+              "that reaches it: add --expose to confirm (on a network you trust, or behind a firewall)",
+              file=sys.stderr)
+        return 1
+    if args.host not in LOOPBACK:
+        print(f"warning: the tracking server on {args.host}:{args.port} has no authentication: every machine that "
+              "reaches the port can read, change and delete runs", file=sys.stderr, flush=True)
     if not port_free(args.host, args.port):
         print(f"error: --port: {args.host}:{args.port} is in use (another server?)", file=sys.stderr)
         return 1
