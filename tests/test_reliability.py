@@ -403,3 +403,20 @@ def test_a_server_beyond_loopback_needs_expose_and_warns(capsys, monkeypatch, tm
     with pytest.raises(Started):
         server.main(["--host", "0.0.0.0", "--expose", "--port", "5999", "--root", str(tmp_path)])
     assert "has no authentication: every machine that reaches the port" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("launcher, expected", [
+    ({"n_jobs": 0}, "error: hydra.launcher.n_jobs: must be a whole number other than 0 (-1: every core), got 0"),
+    ({"ray": {"init": {"num_cpus": 0}}}, "error: hydra.launcher.ray.init.num_cpus: must be a whole number >= 1, got 0"),
+])
+def test_a_launcher_setting_that_would_fail_or_hang_is_one_line(capsys, launcher, expected):
+    """joblib's n_jobs: 0 (a traceback, the parent left RUNNING) and Ray's num_cpus: 0 (no job ever
+    starts) are refused before the sweep's parent run exists; good settings pass."""
+    from omegaconf import OmegaConf
+
+    from pipeline.tracking.callbacks import check_launcher
+
+    with pytest.raises(SystemExit) as exc:
+        check_launcher(OmegaConf.create({"hydra": {"launcher": launcher}}))
+    assert exc.value.code == 1 and capsys.readouterr().err.strip() == expected
+    check_launcher(OmegaConf.create({"hydra": {"launcher": {"n_jobs": -1, "ray": {"init": {"num_cpus": None}}}}}))

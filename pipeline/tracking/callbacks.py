@@ -45,6 +45,23 @@ def check_output_dir(folder: Path, key: str) -> None:
         raise SystemExit(1)
 
 
+def check_launcher(config: Any) -> None:
+    """The launcher's own settings that would fail with a traceback or hang (joblib's
+    ``n_jobs: 0``; Ray's ``num_cpus: 0``, which starts no job): one ``error:`` line and exit 1,
+    before the sweep's parent run exists."""
+    from omegaconf import OmegaConf
+
+    checks = (("hydra.launcher.n_jobs", lambda v: isinstance(v, int) and not isinstance(v, bool) and v != 0,
+               "a whole number other than 0 (-1: every core)"),
+              ("hydra.launcher.ray.init.num_cpus", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1,
+               "a whole number >= 1"))
+    for key, ok, what in checks:
+        value = OmegaConf.select(config, key, default=None, throw_on_missing=False)
+        if value is not None and not ok(value):
+            print(f"error: {key}: must be {what}, got {value!r}", file=sys.stderr, flush=True)
+            raise SystemExit(1)
+
+
 def _size(axes: dict[str, list[str]]) -> int:
     size = 1
     for values in axes.values():
@@ -94,6 +111,7 @@ class PipelineCallback(Callback):
             os.environ[SIZE_ENV] = str(_size(spec.axes))
             os.environ[KEYS_ENV] = ",".join(spec.axes)
         check_output_dir(spec.sweep_dir, "hydra.sweep.dir")
+        check_launcher(config)
         pin_sweep_dir(config)
         uri, exp_id = self._setup(spec)
         if not uri:
