@@ -161,6 +161,19 @@ def _search(found: dict, result: TuningResult, theta0: np.ndarray | None) -> Non
                                 "iteration): the data may not constrain the parameters")
 
 
+def _against(found: dict, m: Mapping[str, float], key: str, label: str, unit: str, initial: float,
+             which: str) -> None:
+    """A predicted figure (lower is better) and its band against the initial loop's: ``no_better``
+    where the figure is not below it, ``suspect`` where only its band reaches it."""
+    value, hi = m[f"predicted_{key}"], m.get(f"predicted_{key}_hi", m[f"predicted_{key}"])
+    text = f"predicted {label}{band_text(value, m.get(f'predicted_{key}_lo'), hi, unit)}"
+    if value >= initial:
+        found["no_better"].append(f"{text} is not below the initial controller's {which}")
+    elif hi >= initial:
+        found["suspect"].append(f"the prediction cannot tell the tuned loop from the initial one: {text} reaches the "
+                                f"{which}")
+
+
 def _comparison(found: dict, m: Mapping[str, float]) -> None:
     """A validated run: better than the initial controller by the method's own reference, J, else
     the step figures."""
@@ -189,26 +202,12 @@ def _evidence(found: dict, m: Mapping[str, float], method_name: str) -> None:
         return
     j = m.get("predicted_J")
     j0 = m.get("predicted_J0", m.get("J0"))
-    which = "predicted J0" if "predicted_J0" in m else "J0"
     if j is not None and j0 is not None:
-        hi = m.get("predicted_J_hi", j)
-        if j >= j0:
-            found["no_better"].append(f"predicted J = {band_text(j, m.get('predicted_J_lo'), hi)} is not below the "
-                                      f"initial controller's {which} = {j0:.4g}")
-        elif hi >= j0:
-            found["suspect"].append(f"the prediction cannot tell the tuned loop from the initial one: predicted J = "
-                                    f"{band_text(j, m.get('predicted_J_lo'), hi)} reaches the {which} = {j0:.4g}")
+        _against(found, m, "J", "J = ", "", j0, f"{'predicted J0' if 'predicted_J0' in m else 'J0'} = {j0:.4g}")
         return
-    ts, ts0 = m.get("predicted_settling_time_s"), m.get("initial_settling_time_s")
-    if ts is not None and ts0 is not None and "J0" not in m:
-        hi = m.get("predicted_settling_time_s_hi", ts)
-        if ts >= ts0:
-            found["no_better"].append(f"predicted settling time {ts:.3g} s is not below the initial controller's "
-                                      f"{ts0:.3g} s")
-        elif hi >= ts0:
-            found["suspect"].append(f"the prediction cannot tell the tuned loop from the initial one: predicted "
-                                    f"settling {band_text(ts, m.get('predicted_settling_time_s_lo'), hi, 's')} "
-                                    f"reaches the initial {ts0:.3g} s")
+    ts0 = m.get("initial_settling_time_s")
+    if "predicted_settling_time_s" in m and ts0 is not None and "J0" not in m:
+        _against(found, m, "settling_time_s", "settling ", "s", ts0, f"settling time of {ts0:.3g} s")
         return
     if method_name != "none":
         found["suspect"].append("recorded data: the prediction gives no figure to compare with the initial loop's "
