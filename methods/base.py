@@ -112,6 +112,10 @@ class OfflineMethod(Method, ABC):
         if controller is None:
             raise ValueError(f"{self.name}: the problem names no controller (Problem.controller)")
         x = np.asarray(solution.x, dtype=float)
+        if not np.all(np.isfinite(x)):
+            gains = ", ".join(f"{k} = {v:g}" for k, v in zip(problem.names, x.tolist(), strict=False))
+            raise DataError("method", f"{self.name} produced non-finite gains ({gains}): its criterion is not "
+                                      "defined on this data (check the data's scale and excitation)")
         return TuningResult(method=self.name, controller=controller, theta=x, names=problem.names,
                             loop=loop or LoopController(controller.tf(x[: controller.n_params])),
                             cost=float(solution.cost if cost is None else cost), history=np.asarray(solution.history),

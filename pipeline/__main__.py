@@ -8,6 +8,7 @@ import os
 import signal
 import sys
 import warnings
+from pathlib import Path
 from typing import Any
 
 import hydra
@@ -60,10 +61,34 @@ def refused_override(args: list[str]) -> str | None:
     return None
 
 
+def refused_folder(args: list[str], cwd: Path) -> str | None:
+    """A ``hydra.run.dir`` or ``hydra.sweep.dir`` override that would write a run over another: the
+    launch folder itself (an empty value), or a folder that already holds a finished run's
+    ``summary.json``. Hydra writes its ``.hydra/`` files there before any of the project's code runs,
+    so the folder is screened here."""
+    for arg in args:
+        key, eq, value = arg.partition("=")
+        key = key.lstrip("+")
+        if not eq or key not in ("hydra.run.dir", "hydra.sweep.dir"):
+            continue
+        value = value.strip().strip("'\"")
+        folder = (cwd / value).resolve()
+        if not value or folder == cwd.resolve():
+            return (f"{key}: the run's folder would be the launch folder {cwd}, where the next run overwrites this "
+                    "one's files: give it a folder of its own (the default is outputs/runs/<date>/<time>)")
+        if "${" not in value and folder.is_dir():
+            done = [folder / "summary.json"] if key == "hydra.run.dir" else list(folder.glob("*/summary.json"))
+            if any(f.is_file() for f in done):
+                return (f"{key}: {folder} already holds a finished run (summary.json): a run never overwrites "
+                        "another's results; choose a new folder")
+    return None
+
+
 def run() -> None:
     """``python -m pipeline`` and ``ddtune``: SIGTERM handled as SIGINT, both ending in :func:`interrupted`.
-    Overrides that name a callable are refused first (:func:`refused_override`), with exit code 1."""
-    refused = refused_override(sys.argv[1:])
+    Overrides that name a callable (:func:`refused_override`) or a folder that holds a run
+    (:func:`refused_folder`) are refused first, with exit code 1."""
+    refused = refused_override(sys.argv[1:]) or refused_folder(sys.argv[1:], Path.cwd())
     if refused:
         print(f"error: {refused}", file=sys.stderr, flush=True)
         sys.exit(1)

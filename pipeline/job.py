@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import signal
+import socket
 import sys
 import threading
 import traceback
@@ -29,7 +31,7 @@ from omegaconf import DictConfig
 from methods.core.errors import one_line
 from pipeline import config
 from pipeline.config.context import JobContext, config_values, default_values, job_context
-from pipeline.config.environment import sweep_size
+from pipeline.config.environment import LAUNCHER_ENV, sweep_size
 from pipeline.config.schema import Settings
 from pipeline.record import artifacts, names
 from pipeline.record.console import job_line, run_summary
@@ -163,7 +165,34 @@ def terminate_as_interrupt() -> Iterator[None]:
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, handler)
+    stop = threading.Event()
+    launcher = _launcher_pid()
+    if launcher is not None:
+        threading.Thread(target=_watch_launcher, args=(launcher, stop), name="ddtune-watch", daemon=True).start()
     try:
         yield
     finally:
+        stop.set()
         signal.signal(signal.SIGTERM, previous)
+
+
+def _launcher_pid() -> int | None:
+    """The sweep's launching process when this job runs in a worker of it on this host (else None)."""
+    host, _, pid = os.environ.get(LAUNCHER_ENV, "").rpartition(":")
+    if not pid.isdigit() or host != socket.gethostname() or int(pid) == os.getpid():
+        return None
+    return int(pid)
+
+
+def _watch_launcher(pid: int, stop: threading.Event, every: float = 0.5) -> None:
+    """SIGTERM to this job (recorded as killed) once the launching process is gone: after ``kill -9``
+    of the launcher its workers would run their jobs on for minutes, their runs RUNNING."""
+    while not stop.wait(every):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            log.error("the sweep's launching process (pid %d) is gone: this job stops", pid)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+        except PermissionError:  # (alive, another user's: not ours, but alive)
+            continue

@@ -63,8 +63,10 @@ class DCMotor(Plant):
         if not lo < hi:
             raise ConfigError("input_limits", f"lower limit {lo} must be below upper limit {hi}")
         self.input_limits = (lo, hi)
-        self.input_quantum = (hi - lo) / (2 ** int(input_bits) - 1) if input_bits else None
-        self.adc_quantum = adc_range_rpm / (2 ** int(adc_bits) - 1) if adc_bits else None
+        input_bits = checks.whole(input_bits, "input_bits", 0, 32, unit="bits")  # (0: no quantisation)
+        adc_bits = checks.whole(adc_bits, "adc_bits", 0, 32, unit="bits")
+        self.input_quantum = (hi - lo) / (2 ** input_bits - 1) if input_bits else None
+        self.adc_quantum = adc_range_rpm / (2 ** adc_bits - 1) if adc_bits else None
         self.adc_range = float(adc_range_rpm)
         self.friction_v = float(friction_v)
         self.noise_std = float(noise_std_rpm)

@@ -74,8 +74,8 @@ class LinearPlant(Plant):
                                              "numerator vanishes in rounding")
         self.model: DiscreteTF = model * DiscreteTF.delay(self.delay, self.sample_time) if self.delay else model
         if self.model.relative_degree < 1:
-            raise ConfigError("num", "the plant must be strictly proper (y(k) may not depend on u(k)); "
-                                     f"got {self.model!r}")
+            raise ConfigError("num", "the plant must be strictly proper (y(k) may not depend on u(k)), and this one is "
+                                     "biproper: give den a higher degree than num, or a delay (plant.delay_s)")
         self.noise_std = checks.nonnegative(noise_std, "noise_std")
         self.seed = None if seed is None else int(seed)
         self.input_limits = _limits(input_limits)

@@ -96,7 +96,7 @@ class UltrasonicMotor(Plant):
                  reference_model: Mapping[str, Any] | None = PAPER_REFERENCE_MODEL):
         self.name = str(name)
         self.sample_time = checks.positive(sample_time, "sample_time", unit="seconds")
-        self.load = bool(load)
+        self.load = checks.boolean(load, "load")
         self.load_schedule = check_schedule(load_schedule)
         self.input_limit = checks.positive(input_limit, "input_limit")
         self.input_quantum = None if not input_quantum else checks.positive(input_quantum, "input_quantum")

@@ -48,7 +48,7 @@ class Runner:
         pinned = [p for p in self.PINNED if self.pin and not any(o.startswith(p.split("=")[0] + "=") for o in overrides)]
         # (figures cost a third of a small run: the tests that look at them ask for plots=true)
         quiet = [] if any(o.startswith("plots=") for o in overrides) else ["plots=false"]
-        cfg = compose([*pinned, *quiet, *overrides, f"tracking.root={self.store}"], return_hydra_config=True)
+        cfg = compose([*pinned, *quiet, *overrides, f"tracking.root='{self.store}'"], return_hydra_config=True)
         with open_dict(cfg):
             cfg.hydra.runtime.output_dir = str(out_dir)
             cfg.hydra.runtime.cwd = str(self.tmp_path)

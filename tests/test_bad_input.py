@@ -142,6 +142,77 @@ CASES = {
                             "controller.order: must be a whole number in [0, 1000]"),
     "ten million particles": (["method=vtiger", "optimiser.n_particles=1e7"],
                               "optimiser.n_particles: must be a whole number in [2, 10000]"),
+    # a setting the group does not have: its key, the settings it has, the nearest one
+    "a misspelt plant setting": (["+plant.nosie_std=0.1"], "plant.nosie_std: not a setting of LinearPlant (plant); its "
+                                                           "settings are num, den, ts"),
+    "the nearest setting": (["+plant.nosie_std=0.1"], "did you mean plant.noise_std?"),
+    "bounds for an online method": (["method=frit_rls", "controller=pid_filtered", "+method.bounds={lb:{KP:0}}"],
+                                    "method.bounds: not a setting of FRITRLS (method)"),
+    # values each plant, source and method checks
+    "text load switch": (["plant=usm_load", "plant.load=abc"], "plant.load: must be true or false, got 'abc'"),
+    "text input resolution": (["plant=dc_motor", "plant.input_bits=abc"],
+                              "plant.input_bits: must be a whole number of bits in [0, 32], got 'abc'"),
+    "a 64-bit converter": (["plant=dc_motor", "plant.adc_bits=64"],
+                           "plant.adc_bits: must be a whole number of bits in [0, 32], got 64"),
+    "zero motor time constant": (["plant=dc_motor", "plant.tau_mech=0"], "plant.tau_mech: must be a positive number"),
+    "text plant noise": (["plant.noise_std=abc"], "plant.noise_std: must be a non-negative number, got 'abc'"),
+    "negative plant noise": (["plant.noise_std=-1"], "plant.noise_std: must be a non-negative number, got -1"),
+    "NaN in a plant coefficient": (["plant=tf", "plant.den=[1,nan]"], "plant.den: coefficients must be finite"),
+    "a zero plant numerator": (["plant=tf", "plant.num=[0]"], "plant.num: coefficients are all zero"),
+    "a static-gain plant": (["plant=tf", "plant.num=[1]", "plant.den=[0,1]"],
+                            "plant.num: the plant must be strictly proper (y(k) may not depend on u(k)), and this one "
+                            "is biproper"),
+    "a negative delay": (["plant.delay_s=-0.01"], "plant.delay_s: must be a non-negative number of seconds"),
+    "text input limits": (["plant.input_limits=abc"], "plant.input_limits: expected [lo, hi], got 'abc'"),
+    "a step after the end": (["data.start=100", "data.duration=5"],
+                             "data.start: 100 s is not before the end of the experiment (data.duration=5 s)"),
+    "text step time": (["data.start=abc"], "data.start: must be a non-negative number of seconds, got 'abc'"),
+    "PRBS held for no samples": (["data=prbs", "data.hold=0"], "data.hold: must be a whole number of samples >= 1"),
+    "a sinusoid without a period": (["data=sinusoid", "data.period=0"], "data.period: must be a positive number of "
+                                                                        "seconds, got 0"),
+    "a negative square-wave period": (["data=square", "data.period=-2"], "data.period: must be a positive number"),
+    "negative overshoot limit": (["method=vtiger", "method.max_overshoot_pct=-1"],
+                                 "method.max_overshoot_pct: must be a non-negative number, got -1"),
+    "negative gain-margin limit": (["method=vtiger", "method.min_gain_margin_db=-3"],
+                                   "method.min_gain_margin_db: must be a non-negative number, got -3"),
+    "phase-margin limit beyond 180": (["method=vtiger", "method.min_phase_margin_deg=200"],
+                                      "method.min_phase_margin_deg: must be a number in [0, 180], got 200"),
+    "reversed search range": (["method=vtiger", "method.search_range=[2,0]"], "method.search_range: lb > ub"),
+    "forgetting factor above 1": (["method=frit_rls", "controller=pid_filtered", "method.lam=1.5"],
+                                  "method.lam: must be a number in (0, 1], got 1.5"),
+    "negative RLS covariance": (["method=frit_rls", "controller=pid_filtered", "method.gamma=-1"],
+                                "method.gamma: must be a positive number, got -1"),
+    "zero CMA-ES iterations": (["method=mvrft", "optimiser=cmaes", "optimiser.max_iter=0"],
+                               "optimiser.max_iter: must be a whole number in [1, 1e+06], got 0"),
+    "text CMA-ES population": (["method=mvrft", "optimiser=cmaes", "optimiser.popsize=abc"],
+                               "optimiser.popsize: must be a whole number in [2, 10000], got 'abc'"),
+    "PSO without finite bounds": (["optimiser=pso"], "method.bounds: PSO needs finite lb and ub for every parameter"),
+    "least squares for a nonlinear criterion": (["method=frit", "optimiser=least_squares"],
+                                                "optimiser: least_squares solves criteria linear in the parameters"),
+    "a zero derivative filter": (["controller=pid_filtered", "controller.tau=0"],
+                                 "controller.tau: must be a positive number of seconds, got 0"),
+    "unknown PID form": (["controller.form=weird"], "controller.form: unknown PID form 'weird'"),
+    "unknown PID terms": (["controller.terms=PQ"], "controller.terms: expected a combination of P, I, D, got 'PQ'"),
+    "an empty basis": (["controller=basis", "controller.basis=[]"], "controller.basis: give at least one transfer"),
+    "a NaN bound": (["method.bounds={lb:{KP:nan}}"], "method.bounds.lb.KP: bound is NaN"),
+    "text bound": (["method.bounds={lb:{KP:abc}}"], "method.bounds.lb.KP: expected a number, got 'abc'"),
+    "reference model with a negative sampling time": (["method.reference_model={num:[1],den:[1,1],ts:-1}"],
+                                                      "method.reference_model.ts: sampling time must be positive"),
+    "reference model without a denominator": (["method.reference_model={num:[1]}"],
+                                              "method.reference_model.den: expected a list of numbers, got None"),
+    "automatic reference model at zero speed": (["reference_model@method.reference_model=auto",
+                                                 "method.reference_model.speed=0"],
+                                                "method.reference_model.speed: must be a positive number, got 0"),
+    "missing initial gain": (["acquire.initial_params={KP:1,KI:1}"], "acquire.initial_params: expected gains "
+                                                                     "['KP', 'KI', 'KD']; missing ['KD']"),
+    "text initial gain": (["acquire.initial_params={KP:abc,KI:1,KD:0}"], "acquire.initial_params: expected 3 numbers"),
+    "NaN initial gain": (["acquire.initial_params={KP:nan,KI:1,KD:0}"], "acquire.initial_params: gains must be finite"),
+    # method=none evaluates the user's gains: they are named, not a tuner
+    "given gains that diverge": (["method=none", "method.params={KP:50,KI:0,KD:0}"],
+                                 "method.params: the given controller makes the loop diverge in the validation run"),
+    "NaN given gains": (["method=none", "method.params={KP:nan,KI:0,KD:0}"], "method.params: gains must be finite"),
+    "text validation reference amplitude": (["validate.reference={_target_:pipeline.data.sources.Step,amplitude:abc}"],
+                                            "validate.reference.amplitude: must be a number, got 'abc'"),
 }
 
 
@@ -219,6 +290,74 @@ def test_bad_recorded_file(run, capsys, tmp_path, name):
         _csv(path, text)
     line = failed(run, "plant=recorded", f"plant.path={path}", match=match, capsys=capsys)
     assert str(path) in line  # the file is named
+
+
+REPLAY = "t,r\n" + "".join(f"{i / 100},{1.0 if i >= 50 else 0.0}\n" for i in range(500))
+
+FILE_CASES = {
+    "negative start": (REPLAY, ["data.start=-1"], "data.start: must be a non-negative number of seconds, got -1"),
+    "text resample": (REPLAY, ["data.resample=abc"], "data.resample: must be true or false, got 'abc'"),
+    "huge amplitude": (REPLAY, ["data.amplitude=1e308"], "data.amplitude: 1e+308 is beyond ±1e+12"),
+    "longer than the file": (REPLAY, ["data.duration=100"], "data.duration: 100 s is longer than the file's 5 s"),
+    "starts after the end": (REPLAY, ["data.start=5", "data.duration=3"],
+                             "data.start: 5 s is not before the end of the experiment (data.duration=3 s)"),
+    "a start beyond the samples' limit": (REPLAY, ["data.start=1e9"], "data.start: 1e+09 s before the file's 500 "
+                                                                      "samples are 1e+11 samples"),
+    "unknown setting": (REPLAY, ["+data.colum=r"], "data.colum: not a setting of FileSignal (data); its settings are "
+                                                   "amplitude, duration, start, offset, filter, path, column, resample: "
+                                                   "did you mean data.column?"),
+    "missing column": (REPLAY, ["data.column=u"], "missing column(s) u; found t, r"),
+    "overflowing value": (REPLAY.replace("\n2.0,1.0\n", "\n2.0,1e300\n"), [], "column r row 202: 1e+300 is beyond"),
+    "another sampling time": ("t,r\n" + "".join(f"{i / 50},1\n" for i in range(100)), [],
+                              "sampled at 0.02 s but the plant runs at 0.01 s: set data.resample=true"),
+}
+
+
+@pytest.mark.parametrize("name", list(FILE_CASES))
+def test_bad_replayed_file(run, capsys, tmp_path, name):
+    """``data=file`` gets the checks every source gets; a fault of the file names the file, not ``data.<path>``."""
+    text, overrides, match = FILE_CASES[name]
+    path = _csv(tmp_path / "replay.csv", text)
+    line = failed(run, "data=file", f"data.path={path}", *overrides, match=match, capsys=capsys)
+    assert f"data.{path}" not in line
+    if not any(o.lstrip("+").startswith("data.") for o in overrides):
+        assert line.startswith(f"error: {path}: "), line
+
+
+RECORD = "t,r,u,y\n" + "".join(f"{i / 100},{1.0 if i >= 50 else 0.0},{0.5 if i >= 50 else 0.0},"
+                                f"{0.3 * (1 - 0.9 ** max(i - 50, 0)) if i >= 50 else 0.0}\n" for i in range(500))
+
+SIDECAR_CASES = {
+    "a JSON array": ("[1, 2]", "expected a JSON object"),
+    "not JSON": ("{initial_params", "not a JSON document"),
+    "another loop": ('{"loop": "open"}', "says the data was taken in loop='open', and plant.loop='closed': set "
+                                         "plant.loop=open or correct the sidecar"),
+    "another sampling time": ('{"ts": 0.02}', "says ts=0.02 s, and the time column of run.csv is sampled at 0.01 s"),
+    "text gains": ('{"initial_params": {"KP": "x"}}', "initial_params.KP must be a finite number, got 'x'"),
+    "gains as a list": ('{"initial_params": [1, 2, 3]}', "initial_params must be a name -> value map"),
+    "a negative sampling time": ('{"ts": -1}', "ts must be a positive number of seconds, got -1"),
+}
+
+
+@pytest.mark.parametrize("name", list(SIDECAR_CASES))
+def test_bad_sidecar(run, capsys, tmp_path, name):
+    """The sidecar beside a recorded CSV is checked, and never contradicts the data or the config silently."""
+    text, match = SIDECAR_CASES[name]
+    path = _csv(tmp_path / "run.csv", RECORD)
+    (tmp_path / "run.json").write_text(text)
+    line = failed(run, "plant=recorded", f"plant.path={path}", match=match, capsys=capsys)
+    assert line.startswith(f"error: {tmp_path / 'run.json'}: "), line
+
+
+@pytest.mark.parametrize("column", ["u", "y"])
+def test_a_record_that_never_moves_is_named_for_its_column(run, capsys, tmp_path, column):
+    """An all-zero column is the file's fault, not the reference model's."""
+    rows = RECORD.splitlines()
+    i = rows[0].split(",").index(column)
+    text = "\n".join([rows[0]] + [",".join("0" if j == i else v for j, v in enumerate(r.split(","))) for r in rows[1:]])
+    path = _csv(tmp_path / "still.csv", text + "\n")
+    failed(run, "plant=recorded", f"plant.path={path}", match=f"{path}: column {column} is constant (0 throughout): "
+                                                             "the record shows no response to tune from", capsys=capsys)
 
 
 def test_recorded_without_path(run, capsys):

@@ -257,6 +257,26 @@ def test_an_interrupted_sweep_marks_its_parent_and_running_job_killed(tmp_path):
     assert [d["status"] for d in docs] == ["killed"]
 
 
+@pytest.mark.cli
+def test_workers_stop_their_jobs_when_the_launcher_is_killed_hard(tmp_path):
+    """``kill -9`` of a joblib sweep's launcher: its loky workers would run their jobs on for
+    minutes, RUNNING; each job watches the launching process and stops as KILLED within seconds."""
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    with open(tmp_path / "launcher.log", "w") as out:  # (not a pipe: the orphaned workers would hold it open)
+        proc = subprocess.Popen([sys.executable, "-m", "pipeline", "-m", "hydra/launcher=joblib",
+                                 "hydra.launcher.n_jobs=2", *LONG, "seed=0,1"], cwd=tmp_path, env=env, stdout=out,
+                                stderr=subprocess.STDOUT)
+    assert wait_for(lambda: sum(_started(p) for p in tmp_path.glob("outputs/multirun/*/*/*_*")) == 2, timeout=180)
+    proc.kill()
+    proc.wait(timeout=30)
+    db = tmp_path / "outputs" / "mlflow.db"
+    done = lambda: len(list(tmp_path.glob("outputs/multirun/*/*/*/summary.json"))) == 2
+    assert wait_for(done, timeout=30), "the workers ran on after the launcher was killed"
+    docs = [json.loads(p.read_text()) for p in tmp_path.glob("outputs/multirun/*/*/*/summary.json")]
+    assert [d["status"] for d in docs] == ["killed", "killed"]
+    assert wait_for(lambda: sorted(s for s, n in runs(db)).count("KILLED") == 2, timeout=30), runs(db)
+
+
 # -- places that cannot be written -----------------------------------------------------------------------
 @pytest.mark.cli
 def test_an_output_folder_that_cannot_be_created_is_one_line(tmp_path):
@@ -382,27 +402,80 @@ def test_a_full_disk_fails_the_run_and_leaves_no_half_file(tmp_path):
     assert not list(out.glob("*.tmp")) and not (out / "experiment.csv").exists()
 
 
-def test_a_server_beyond_loopback_needs_expose_and_warns(capsys, monkeypatch, tmp_path):
-    """The tracking API has no authentication: --host 0.0.0.0 alone is refused in one line, before
-    any server starts; with --expose it warns (the server start itself is stubbed here)."""
+def test_a_server_beyond_loopback_needs_expose_and_logs_in(capsys, monkeypatch, tmp_path):
+    """--host 0.0.0.0 alone is refused in one line, before any server starts; with --expose it runs
+    MLflow's basic-auth app (its config and password made once, mode 600); --no-auth warns (the
+    server start itself is stubbed here)."""
     from pipeline.tracking import server
 
     assert server.main(["--host", "0.0.0.0", "--port", "5999"]) == 1
     err = capsys.readouterr().err
-    assert err.startswith("error: --host: 0.0.0.0 serves the tracking API, which has no authentication") and \
-        "--expose" in err
+    assert err.startswith("error: --host: 0.0.0.0 serves the tracking API to every machine") and "--expose" in err
 
     class Started(Exception):
         pass
 
-    def popen(*args, **kwargs):
+    started = []
+
+    def popen(cmd, env, **kwargs):
+        started.append((cmd, env))
         raise Started
 
     monkeypatch.setattr(subprocess, "Popen", popen)
     monkeypatch.setattr(server, "port_free", lambda host, port: True)
     with pytest.raises(Started):
         server.main(["--host", "0.0.0.0", "--expose", "--port", "5999", "--root", str(tmp_path)])
-    assert "has no authentication: every machine that reaches the port" in capsys.readouterr().err
+    cmd, env = started[-1]
+    assert cmd[cmd.index("--app-name") + 1] == "basic-auth" and "no authentication" not in capsys.readouterr().err
+    ini = Path(env["MLFLOW_AUTH_CONFIG_PATH"])
+    password = (tmp_path / "server-password").read_text()
+    assert f"admin_password = {password}" in ini.read_text() and "default_permission = NO_PERMISSIONS" in ini.read_text()
+    assert (tmp_path / "server-password").stat().st_mode & 0o077 == 0 and ini.stat().st_mode & 0o077 == 0
+    with pytest.raises(Started):  # (the password is made once: a restart keeps it)
+        server.main(["--host", "0.0.0.0", "--expose", "--port", "5999", "--root", str(tmp_path)])
+    assert (tmp_path / "server-password").read_text() == password
+    with pytest.raises(Started):
+        server.main(["--host", "0.0.0.0", "--expose", "--no-auth", "--port", "5999", "--root", str(tmp_path)])
+    assert "--app-name" not in started[-1][0]
+    assert "has no authentication (--no-auth): every machine that reaches the port" in capsys.readouterr().err
+
+
+@pytest.mark.cli
+def test_a_server_with_authentication_tracks_only_jobs_that_log_in(tmp_path):
+    """ddtune-server --auth: a request without the printed login is refused (401); a run with it is
+    tracked; without it and tracking.required=true, one line says what to set."""
+    import urllib.error
+    import urllib.request
+
+    from helpers import as_typed, free_port
+
+    log = tmp_path / "server.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen([*as_typed(["ddtune-server"]), "--auth", "--workers", "1", "--port", str(free_port()),
+                                 "--root", str(tmp_path / "server")], stdout=out, stderr=subprocess.STDOUT, text=True,
+                                start_new_session=True)
+    try:
+        exports = lambda: dict(line[len("export "):].split("=", 1) for line in log.read_text().splitlines()
+                               if line.startswith("export "))
+        assert wait_for(lambda: len(exports()) == 3 or proc.poll() is not None, 120, 0.2), log.read_text()[-2000:]
+        env = exports()
+        uri = env["MLFLOW_TRACKING_URI"]
+        env["MLFLOW_TRACKING_PASSWORD"] = (tmp_path / "server" / "server-password").read_text()
+        request = urllib.request.Request(uri + "/api/2.0/mlflow/experiments/search", data=b'{"max_results": 1}',
+                                         headers={"Content-Type": "application/json"})
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(request, timeout=10)
+        assert refused.value.code == 401
+        res = cli("pipeline", *QUICK, "tracking.required=true", cwd=tmp_path, env=env, timeout=120)
+        assert res.returncode == 0, res.stderr[-2000:]
+        res = cli("pipeline", *QUICK, "tracking.required=true", cwd=tmp_path, env={"MLFLOW_TRACKING_URI": uri},
+                  timeout=120)
+        assert res.returncode == 1 and res.stderr.strip().splitlines()[-1] == (
+            f"error: tracking.required: the tracking server {uri} asks for a login: set MLFLOW_TRACKING_USERNAME "
+            "and MLFLOW_TRACKING_PASSWORD (ddtune-server prints both)")
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=30)
 
 
 @pytest.mark.parametrize("launcher, expected", [
@@ -420,3 +493,72 @@ def test_a_launcher_setting_that_would_fail_or_hang_is_one_line(capsys, launcher
         check_launcher(OmegaConf.create({"hydra": {"launcher": launcher}}))
     assert exc.value.code == 1 and capsys.readouterr().err.strip() == expected
     check_launcher(OmegaConf.create({"hydra": {"launcher": {"n_jobs": -1, "ray": {"init": {"num_cpus": None}}}}}))
+
+
+def test_slurm_without_a_cluster_is_one_line_before_the_parent_run(capsys, monkeypatch):
+    """submitit's SLURM executor without sbatch: a traceback and the parent RUNNING, before; now one line."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    from helpers import compose
+    from pipeline.tracking.callbacks import check_launcher
+
+    cfg = compose(["hydra/launcher=slurm"], return_hydra_config=True)
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    with pytest.raises(SystemExit) as exc:
+        check_launcher(cfg)
+    assert exc.value.code == 1 and capsys.readouterr().err.startswith("error: hydra/launcher=slurm: sbatch is not")
+    monkeypatch.setattr(shutil, "which", lambda name: "/usr/bin/sbatch")
+    check_launcher(cfg)
+    assert OmegaConf.select(cfg, "hydra.launcher._target_").endswith("SlurmLauncher")
+
+
+# -- paths: a store in any folder, a run folder of its own ------------------------------------------------
+def test_a_store_under_a_folder_with_a_query_a_fragment_and_spaces_holds_the_run(tmp_path):
+    """A ``?`` or ``#`` in a folder would start the SQLite URI's query or fragment: the URI is
+    percent-encoded, the store lands where asked, and the printed ``mlflow ui`` command opens it."""
+    import shlex
+
+    from mlflow.tracking import MlflowClient
+
+    from helpers import Runner
+    from pipeline.record.links import ui_link
+    from pipeline.tracking.store import db_path, ensure_experiment, resolve_uri
+
+    root = tmp_path / "my runs?v=1#a"
+    from pipeline.config.schema import TrackingSettings
+
+    uri, artifacts = resolve_uri(TrackingSettings(root=str(root)), tmp_path)
+    assert db_path(uri) == root / "mlflow.db" and "?" not in uri and "#" not in uri and " " not in uri
+    ensure_experiment(uri, "ddtune", artifacts)
+    doc, _ = Runner(root, tmp_path)(*QUICK)
+    assert (root / "mlflow.db").is_file() and not (tmp_path / "my runs" / "mlflow.db").exists()
+    assert MlflowClient(uri).get_run(doc["mlflow_run_id"]).info.status == "FINISHED"
+    command = ui_link(uri, "1", doc["mlflow_run_id"]).split("  then")[0]
+    assert shlex.split(command)[-1] == uri
+
+
+@pytest.mark.parametrize("arg, said", [
+    ("hydra.run.dir=''", "hydra.run.dir: the run's folder would be the launch folder"),
+    ("hydra.run.dir=.", "hydra.run.dir: the run's folder would be the launch folder"),
+    ("hydra.run.dir=done", "already holds a finished run (summary.json): a run never overwrites another's results"),
+    ("hydra.sweep.dir=sweep", "hydra.sweep.dir: "),
+])
+def test_a_run_folder_that_holds_a_run_or_is_the_launch_folder_is_refused(tmp_path, arg, said):
+    from pipeline.__main__ import refused_folder
+
+    (tmp_path / "done").mkdir()
+    (tmp_path / "done" / "summary.json").write_text("{}")
+    (tmp_path / "sweep" / "0_seed=1").mkdir(parents=True)
+    (tmp_path / "sweep" / "0_seed=1" / "summary.json").write_text("{}")
+    line = refused_folder(["plant=g1", arg], tmp_path)
+    assert line is not None and said in line, line
+    assert refused_folder(["hydra.run.dir=new", "hydra.run.dir=outputs/${now:%H}"], tmp_path) is None
+
+
+@pytest.mark.cli
+def test_an_empty_run_folder_is_refused_before_hydra_writes_anything(tmp_path):
+    res = cli("pipeline", *QUICK, "hydra.run.dir=''", cwd=tmp_path, timeout=120)
+    assert res.returncode == 1 and res.stderr.strip().startswith("error: hydra.run.dir: the run's folder would be")
+    assert not (tmp_path / ".hydra").exists() and not (tmp_path / "summary.json").exists()

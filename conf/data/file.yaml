@@ -6,7 +6,7 @@ path: null
 column: r
 resample: false           # true: interpolate onto the plant's sampling time when the file's differs
 amplitude: 1.0            # a factor on the column
-duration: null            # null: the whole file
-start: 0.0
+duration: null            # null: the whole file (after start)
+start: 0.0                # seconds of the offset alone before the file plays
 offset: 0.0
 filter: null

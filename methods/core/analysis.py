@@ -19,9 +19,11 @@ from methods.core.transfer import DiscreteTF
 __all__ = [
     "characteristic_polynomial",
     "closed_loop_poles",
+    "closed_loop_radius",
     "frequency_margins",
     "loop_margins",
     "nyquist_encirclements",
+    "spectral_radius",
     "stable_polynomials",
     "zeros_inside",
 ]
@@ -68,9 +70,102 @@ def characteristic_polynomial(g: DiscreteTF, c: DiscreteTF) -> np.ndarray:
 
 
 def closed_loop_poles(g: DiscreteTF, c: DiscreteTF) -> np.ndarray:
-    """Poles of the loop of plant ``g`` and feedback controller ``c``."""
+    """Poles of the loop of plant ``g`` and feedback controller ``c`` (every root: for the largest
+    one of a long delay's loop, :func:`closed_loop_radius` is faster)."""
     p = np.trim_zeros(characteristic_polynomial(g, c), "b")
     return np.roots(p) if p.size > 1 else np.array([])
+
+
+def closed_loop_radius(g: DiscreteTF, c: DiscreteTF) -> float:
+    """The largest closed-loop pole magnitude of plant ``g`` and feedback controller ``c`` (< 1: stable).
+
+    A plant with a long delay d (more than :data:`ROOTS_DEGREE` samples) gives a characteristic
+    polynomial Q(x) + xᵈ R(x) of degree ≥ d in x = z⁻¹ (Q = A_G A_C, R = B_G' B_C with B_G = xᵈ B_G'):
+    its roots are not computed as eigenvalues of a d × d companion matrix (a second for d = 1000)
+    but as the d roots of the ring xᵈ = −Q(x)/R(x), one per branch of the d-th root, by fixed-point
+    iteration (a contraction for large d), plus the roots near Q's own, all refined by Newton's
+    method. A count of the roots beyond 1.00001 times the largest (the argument principle) confirms
+    it; where it does not, the roots are computed after all.
+    """
+    p = characteristic_polynomial(g, c)
+    d = g.relative_degree
+    if p.size - 1 <= ROOTS_DEGREE or d <= ROOTS_DEGREE:
+        return spectral_radius(p)
+    q, r = np.convolve(g.a, c.a), np.convolve(g.b[d:], c.b)
+    ring = _ring_roots(q, r, d)
+    with np.errstate(all="ignore"):
+        ring = ring[np.abs(ring) <= 1.001 * np.nanmin(np.abs(ring))]  # (the largest |z| = 1/|x| only)
+    x = np.concatenate([ring, np.roots(np.trim_zeros(q, "b")[::-1])])
+    k = np.arange(p.size)
+    with np.errstate(all="ignore"):
+        for _ in range(60):  # (quadratic from the ring; linear into a cluster of Q's roots near z = 1)
+            powers = np.cumprod(np.column_stack([np.ones_like(x), np.repeat(x[:, None], k.size - 2, axis=1)]),
+                                axis=1)  # (x^0 … x^(n−1) for the few candidates at once)
+            step = (powers @ p[:-1] + powers[:, -1] * x * p[-1]) / (powers @ (k[1:] * p[1:]))
+            x = x - step
+            if np.all(~np.isfinite(step) | (np.abs(step) <= 1e-12 * np.abs(x))):
+                break
+        done = np.isfinite(x) & (np.abs(step) <= 1e-9 * np.abs(x)) & (np.abs(x) > 0)
+    if not np.any(done):
+        return spectral_radius(p)
+    radius = float(np.max(1.0 / np.abs(x[done])))
+    p = np.trim_zeros(p, "b")
+    confirmed = _roots_outside(p, np.log(radius) + 1e-5, 1 << 20) == 0  # (none beyond radius (1 + 1e-5))
+    if confirmed and radius < 1.0 <= radius * (1 + 1e-5):
+        confirmed = _roots_outside(p, 0.0, 1 << 20) == 0  # (and none beyond the unit circle: stable)
+    return radius if confirmed else spectral_radius(p)
+
+
+#: Up to this degree (or delay, in samples) the closed-loop poles are the companion matrix's eigenvalues.
+ROOTS_DEGREE = 120
+
+
+def spectral_radius(p: np.ndarray) -> float:
+    """max |z| over the roots of p(z⁻¹) = p₀ + p₁z⁻¹ + … + pₙz⁻ⁿ (ascending powers of z⁻¹).
+
+    >>> round(spectral_radius(np.array([1.0, -1.5, 0.5])), 12)   # (1 − z⁻¹)(1 − 0.5z⁻¹)
+    1.0
+    """
+    p = np.trim_zeros(np.asarray(p, dtype=float), "b")  # (trailing zeros: roots at z = 0)
+    if p.size <= 1:
+        return 0.0
+    if not np.all(np.isfinite(p)) or p[0] == 0.0:
+        return float("inf")
+    return float(np.max(np.abs(np.roots(p))))
+
+
+def _ring_roots(q: np.ndarray, r: np.ndarray, d: int, iterations: int = 200) -> np.ndarray:
+    """The d roots x of Q(x) + xᵈ R(x) on its ring: x = (−Q(x)/R(x))^{1/d} e^{2πik/d}, k = 0 … d−1."""
+    branch = np.exp(2j * np.pi * np.arange(d) / d)
+    x = branch * np.exp(np.log(abs(q[0] / r[0])) / d) * np.exp(1j * np.pi / d) if r[0] != 0 else branch
+    qa, ra = np.trim_zeros(q, "b")[::-1], np.trim_zeros(r, "b")[::-1]
+    with np.errstate(all="ignore"):
+        for _ in range(iterations):
+            h = -np.polyval(qa, x) / np.polyval(ra, x)
+            new = np.exp((np.log(np.abs(h)) + 1j * np.angle(h)) / d) * branch
+            if np.nanmax(np.abs(new - x)) < 1e-14:
+                return new
+            x = new
+    return x
+
+
+def _roots_outside(p: np.ndarray, log_rho: float, max_m: int) -> int | None:
+    """How many roots of p(z⁻¹) lie outside |z| = exp(log_rho) (the argument principle: minus the
+    winding number about 0 of Σ pₖ ρ⁻ᵏ e^{−jωk}, by FFT on a grid where the phase moves less than
+    π/2 between points); None when ``max_m`` points do not resolve it (a root that close to the circle)."""
+    with np.errstate(divide="ignore"):
+        log_c = np.log(np.abs(p)) - np.arange(p.size) * log_rho
+    c = np.sign(p) * np.exp(log_c - np.max(log_c))  # (scaled: ρ⁻ᵏ over a thousand powers would overflow)
+    m = 1 << max(int(np.ceil(np.log2(16 * p.size))), 6)
+    while True:
+        v = np.fft.fft(c, m)
+        with np.errstate(all="ignore"):
+            step = np.angle(np.roll(v, -1) / v)
+        if np.max(np.abs(step)) < np.pi / 2:
+            return max(int(round(-np.sum(step) / (2 * np.pi))), 0)
+        if m >= max_m:
+            return None
+        m *= 2
 
 
 def _without_common_ones(b: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -118,8 +213,7 @@ def closed_loop_dc_gain(g: DiscreteTF, c: DiscreteTF, reference: DiscreteTF | No
 def require_stabilising(g: DiscreteTF, c: DiscreteTF, key: str) -> None:
     """Refuse a controller ``c`` that does not stabilise the plant model ``g`` (its closed-loop
     poles on or outside the unit circle), naming the config ``key`` of its gains."""
-    poles = closed_loop_poles(g, c)
-    radius = float(np.max(np.abs(poles))) if poles.size else 0.0
+    radius = closed_loop_radius(g, c)
     if radius >= 1.0 + 1e-9:
         raise ConfigError(key, f"the initial controller does not stabilise the plant (closed-loop pole radius "
                                f"{radius:.4f})")
@@ -227,8 +321,7 @@ def loop_margins(g: DiscreteTF, c: DiscreteTF, points: int = 4000) -> dict[str, 
     loses all accuracy at low frequency and yields spurious crossings. (python-control on the same
     FRD gives the same figures 50× slower: it fits splines through 4000 points.)
     """
-    poles = closed_loop_poles(g, c)
-    rho = float(np.max(np.abs(poles))) if poles.size else 0.0
+    rho = closed_loop_radius(g, c)
     out = {"closed_loop_stable": float(rho < 1.0), "closed_loop_pole_radius": rho}
     nyquist = np.pi / g.ts
     w = np.logspace(np.log10(nyquist) - 5, np.log10(nyquist * 0.9999), points)

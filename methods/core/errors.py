@@ -33,13 +33,19 @@ class ConfigError(UserError, ValueError):
         return type(self), (self.key, self.message)
 
     def within(self, prefix: str) -> ConfigError:
-        """Return the same error with ``prefix`` prepended to its key."""
-        if not prefix:
+        """Return the same error with ``prefix`` prepended to its key (a file's path is left as it is:
+        ``data./runs/a.csv`` would name neither a key nor the file)."""
+        if not prefix or is_file_key(self.key):
             return self
         key = f"{prefix}.{self.key}" if self.key else prefix
         err = ConfigError(key, self.message)
         err.__cause__ = self.__cause__
         return err
+
+
+def is_file_key(key: str) -> bool:
+    """Whether an error's key is a file's path rather than a dotted config key."""
+    return "/" in key or "\\" in key
 
 
 class DataError(ConfigError):

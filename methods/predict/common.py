@@ -10,7 +10,7 @@ import numpy as np
 from methods.core.analysis import (
     characteristic_polynomial,
     closed_loop_dc_gain,
-    closed_loop_poles,
+    closed_loop_radius,
     crossover_margins,
 )
 from methods.core.step import step_figures
@@ -181,8 +181,7 @@ def model_figures(g: DiscreteTF, k: DiscreteTF, n: int) -> tuple[dict[str, float
     ok = np.isfinite(loop)
     if ok.sum() > 2:
         figs.update(_margins(loop[ok], w[ok])[0])  # (python-control's stability_margins is 50x slower)
-    poles = closed_loop_poles(g, k)
-    figs["closed_loop_stable"] = float(poles.size == 0 or np.max(np.abs(poles)) < 1.0)
+    figs["closed_loop_stable"] = float(closed_loop_radius(g, k) < 1.0)
     return figs, y, u
 
 

@@ -58,9 +58,9 @@ class VTiger(OfflineMethod):
                  search_range: Any = (0.0, 2.0), require_steady_state: bool = False, length_s: float | None = None,
                  rest_tolerance: float = 1e-3, steady_window_s: float | None = None,
                  max_frf_error: float | None = None):
-        self.max_overshoot_pct = checks.number(max_overshoot_pct, "max_overshoot_pct")
-        self.min_gain_margin_db = checks.number(min_gain_margin_db, "min_gain_margin_db")
-        self.min_phase_margin_deg = checks.number(min_phase_margin_deg, "min_phase_margin_deg")
+        self.max_overshoot_pct = checks.nonnegative(max_overshoot_pct, "max_overshoot_pct")
+        self.min_gain_margin_db = checks.nonnegative(min_gain_margin_db, "min_gain_margin_db")
+        self.min_phase_margin_deg = checks.number(min_phase_margin_deg, "min_phase_margin_deg", 0, 180)
         self.step = StepOptions(hold=hold, length_s=length_s, steady_window_s=steady_window_s,
                                 max_frf_error=max_frf_error, require_steady_state=require_steady_state,
                                 rest_tolerance=rest_tolerance, min_zero_decay=min_zero_decay,

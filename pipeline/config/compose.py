@@ -102,10 +102,36 @@ def instantiate_group(cfg: DictConfig, group: str, **kwargs: Any) -> Any:
             cause = cause.__cause__
         if isinstance(cause, ConfigError):
             raise cause.within(group) from None
+        if isinstance(cause, TypeError) and (unknown := _unknown_setting(cause, node.get("_target_"), group)):
+            raise unknown from None
         msg = " ".join(str(cause).split()) if str(cause) else type(cause).__name__  # (whole, on one line)
         raise ConfigError(group, msg) from None
     except ConfigError as err:
         raise err.within(group) from None
+
+
+def _unknown_setting(err: TypeError, target: str, group: str) -> ConfigError | None:
+    """A constructor's ``unexpected keyword argument 'x'`` as the key a user wrote, the settings the
+    group takes and the closest one (``plant.nosie_std: ... did you mean noise_std?``)."""
+    import difflib
+    import inspect
+    import re
+
+    from hydra.utils import get_object
+
+    found = re.search(r"unexpected keyword argument '([^']+)'", str(err))
+    if not found:
+        return None
+    key = found.group(1)
+    try:
+        params = inspect.signature(get_object(target)).parameters.values()
+    except (ValueError, TypeError, ImportError, AttributeError):
+        return None
+    known = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self"]
+    close = difflib.get_close_matches(key, known, n=1)
+    hint = f": did you mean {group}.{close[0]}?" if close else ""
+    return ConfigError(f"{group}.{key}", f"not a setting of {target.rpartition('.')[2]} ({group}); its settings are "
+                                         f"{', '.join(known)}{hint}")
 
 
 def _seed(cfg: DictConfig, key: str) -> int | None:

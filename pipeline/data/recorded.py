@@ -66,17 +66,39 @@ class RecordedData:
         if self.initial_params is not None:
             return self.initial_params, "plant.initial_params"
         side = sidecar_path(self.resolved(base_dir))
-        if side.is_file():
-            try:
-                doc = json.loads(side.read_text())
-            except ValueError as err:
-                raise DataError(str(side), f"not a JSON document: {err}") from None
-            gains = doc.get("initial_params") if isinstance(doc, dict) else None
-            if gains is not None and not isinstance(gains, dict):
-                raise DataError(str(side), f"initial_params must be a name -> value map, got {gains!r}")
-            if gains:
-                return gains, str(side)
-        return None, ""
+        gains = self.sidecar(base_dir).get("initial_params")
+        return (dict(gains), str(side)) if gains else (None, "")
+
+    def sidecar(self, base_dir: Path | None = None) -> dict[str, Any]:
+        """The sidecar document beside the file (``{}`` when there is none), checked: a JSON object
+        whose ``loop`` agrees with ``plant.loop`` and whose ``initial_params`` are named numbers (its
+        ``ts`` is checked against the file's time column by :meth:`load`)."""
+        side = sidecar_path(self.resolved(base_dir))
+        if not side.is_file():
+            return {}
+        key = str(side)
+        try:
+            doc = json.loads(side.read_text())
+        except (ValueError, OSError) as err:
+            raise DataError(key, f"not a JSON document: {err}") from None
+        if not isinstance(doc, dict):
+            raise DataError(key, f"expected a JSON object {{\"initial_params\": {{...}}, \"loop\": ..., \"ts\": ...}}, "
+                                 f"got a {type(doc).__name__}")
+        gains = doc.get("initial_params")
+        if gains is not None:
+            if not isinstance(gains, dict) or not all(isinstance(k, str) for k in gains):
+                raise DataError(key, f"initial_params must be a name -> value map, got {gains!r}")
+            for name, v in gains.items():
+                if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+                    raise DataError(key, f"initial_params.{name} must be a finite number, got {v!r}")
+        loop = doc.get("loop")
+        if loop is not None and loop != self.loop:
+            raise DataError(key, f"says the data was taken in loop={loop!r}, and plant.loop={self.loop!r}: set "
+                                 f"plant.loop={loop} or correct the sidecar")
+        ts = doc.get("ts")
+        if ts is not None and (isinstance(ts, bool) or not isinstance(ts, int | float) or not ts > 0):
+            raise DataError(key, f"ts must be a positive number of seconds, got {ts!r}")
+        return doc
 
     def load(self, base_dir: Path | None = None) -> Experiment:
         """Read and check the file; return it as an :class:`Experiment`.
@@ -92,11 +114,20 @@ class RecordedData:
         arrays = read_columns(path, REQUIRED, OPTIONAL)
         meta = {"plant": self.name, "loop": self.loop, "source": key, "recorded": True}
         if "run" in arrays:
-            return self._repeated(arrays, key, meta)
-        t = arrays["t"]
-        ts = sample_time(t, key)
-        return Experiment(ts=ts, t=t - t[0], r=arrays["r"], u=arrays["u"], y=arrays["y"], y_iv=arrays.get("y_iv"),
-                          meta=meta)
+            exp = self._repeated(arrays, key, meta)
+        else:
+            t = arrays["t"]
+            exp = Experiment(ts=sample_time(t, key), t=t - t[0], r=arrays["r"], u=arrays["u"], y=arrays["y"],
+                             y_iv=arrays.get("y_iv"), meta=meta)
+        for col in ("u", "y"):
+            if np.ptp(arrays[col]) == 0:
+                raise DataError(key, f"column {col} is constant ({arrays[col][0]:g} throughout): the record shows no "
+                                     f"response to tune from (was the {'input' if col == 'u' else 'output'} logged?)")
+        ts = self.sidecar(base_dir).get("ts")
+        if ts is not None and not np.isclose(ts, exp.ts, rtol=1e-6, atol=0):
+            raise DataError(str(sidecar_path(path)), f"says ts={ts:g} s, and the time column of {path.name} is sampled "
+                                                     f"at {exp.ts:g} s: correct one of them")
+        return exp
 
     @staticmethod
     def _repeated(arrays: dict[str, np.ndarray], key: str, meta: dict) -> Experiment:

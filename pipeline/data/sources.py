@@ -92,6 +92,9 @@ class Waveform(Signal):
     def generate(self, ts: float) -> tuple[np.ndarray, np.ndarray]:
         """Return (t, signal) sampled at ``ts``."""
         t = self.time(ts)
+        if self.start >= t[-1] + ts / 2:
+            raise ConfigError("start", f"{self.start:g} s is not before the end of the experiment "
+                                       f"(data.duration={self.duration:g} s): the signal would never start")
         tau = t - self.start
         on = tau >= -1e-9 * ts
         x = np.where(on, self.shape(np.maximum(tau, 0.0), ts), 0.0)
@@ -215,8 +218,9 @@ class FileSignal(Signal):
     resample : bool
         Interpolate (linearly) onto the plant's sampling time when the file's differs; False: refuse.
     amplitude : float
-        A factor on the column. ``duration`` (null: the whole file) cuts it; ``offset`` is added;
-        ``filter`` filters it as for every data source. A step-like column is judged as a step.
+        A factor on the column. ``start`` delays it (the signal is ``offset`` before), ``duration``
+        (null: the whole file after ``start``) cuts it; ``offset`` is added; ``filter`` filters it as
+        for every data source. A step-like column is judged as a step.
     """
 
     path: str | None = None
@@ -228,9 +232,12 @@ class FileSignal(Signal):
     def __post_init__(self) -> None:
         if not self.path:
             raise ConfigError("path", "no data file given (set data.path=<file.csv>)")
+        checks.text(self.path, "path")
         _levels(self)
         checks.optional(checks.positive, self.duration, "duration", unit="seconds")
+        checks.nonnegative(self.start, "start", unit="seconds")
         checks.text(self.column, "column")
+        checks.boolean(self.resample, "resample")
 
     def _column(self) -> tuple[np.ndarray, np.ndarray, str]:
         """The time column and the replayed one (read by :func:`~pipeline.data.files.read_columns`)."""
@@ -250,12 +257,21 @@ class FileSignal(Signal):
                                        "data.resample=true to interpolate it onto the plant's time grid")
             t_new = np.arange(int(np.floor(t_file[-1] / ts + 1e-9)) + 1) * ts
             x, t_file = np.interp(t_new, t_file, x), t_new
+        lead = self.start / ts  # (before start the signal is its offset, as for every source)
+        if lead + x.size > MAX_SAMPLES:
+            raise ConfigError("start", f"{self.start:g} s before the file's {x.size:,} samples are {lead + x.size:.3g} "
+                                       f"samples, above the limit of {MAX_SAMPLES:,}")
+        lead = int(round(lead))
         if self.duration is not None:
             n = int(round(self.duration / ts))
-            if n > x.size:
-                raise ConfigError("duration", f"{self.duration} s is longer than the file's {x.size * ts:g} s")
-            x = x[:n]
-        x = self.amplitude * x
+            if n > lead + x.size:
+                raise ConfigError("duration", f"{self.duration:g} s is longer than the file's {x.size * ts:g} s"
+                                              + (f" after data.start={self.start:g} s" if lead else ""))
+            if n <= lead:
+                raise ConfigError("start", f"{self.start:g} s is not before the end of the experiment "
+                                           f"(data.duration={self.duration:g} s): the file would never play")
+            x = x[:n - lead]
+        x = np.concatenate([np.zeros(lead), self.amplitude * x])
         if self.filter is not None:
             x = _signal_filter(self.filter, ts).filter(x)
         x = self.offset + x

@@ -7,6 +7,7 @@ classic runs table, where runs are grouped, sorted and compared.
 
 from __future__ import annotations
 
+import shlex
 from urllib.parse import quote
 
 __all__ = ["runs_url", "ui_link"]
@@ -31,4 +32,4 @@ def ui_link(uri: str, experiment_id: str | None, run_id: str | None) -> str:
     compare = f"\ncompare runs: {runs_url(uri, experiment_id)}"
     if uri.startswith(("http://", "https://")):
         return f"{uri.rstrip('/')}/{path}{compare}"
-    return f"mlflow ui --backend-store-uri {uri}  then  http://127.0.0.1:5000/{path}{compare}"
+    return f"mlflow ui --backend-store-uri {shlex.quote(uri)}  then  http://127.0.0.1:5000/{path}{compare}"

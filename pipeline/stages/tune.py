@@ -15,7 +15,7 @@ import numpy as np
 
 from methods.base import OfflineMethod, OnlineMethod, OnlineRun, Progress
 from methods.core.controllers import LinearController
-from methods.core.errors import ConfigError
+from methods.core.errors import ConfigError, DataError
 from methods.core.experiment import Experiment
 from methods.core.results import TuningResult
 from methods.core.seeds import Streams
@@ -37,6 +37,9 @@ def tune_offline(method: OfflineMethod, solver: Solver, data: Experiment, contro
         if err.key == "acquire.initial_params" and theta0_key != err.key:
             raise ConfigError(theta0_key, f"{err.message} (acquire.initial_params is unset)") from None
         raise
+    except np.linalg.LinAlgError as err:  # (an SVD that does not converge: inf or 1e300-scale regressors)
+        raise DataError("method", f"{method.name}'s least-squares problem cannot be solved ({err}): the filtered data "
+                                  "overflow or are degenerate; check the data's scale and excitation") from None
 
 
 def tune_online(method: OnlineMethod, plant: Plant, source: Signal, controller: LinearController, theta0: np.ndarray,

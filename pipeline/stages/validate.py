@@ -18,7 +18,7 @@ import numpy as np
 
 from methods.base import Method
 from methods.core import checks
-from methods.core.analysis import closed_loop_dc_gain, closed_loop_poles, has_integrator, loop_margins
+from methods.core.analysis import closed_loop_dc_gain, closed_loop_radius, has_integrator, loop_margins
 from methods.core.errors import ConfigError, DataError
 from methods.core.experiment import Experiment
 from methods.core.results import LoopController, TuningResult
@@ -202,11 +202,12 @@ def check_bounded(loop: LoopData, raw: Experiment, plant: Plant, result: TuningR
     g = plant.linear_model()
     radius = ""
     if g is not None:
-        poles = closed_loop_poles(g, result.loop.feedback)
-        if poles.size:
-            radius = f", closed-loop pole radius {float(np.max(np.abs(poles))):.4f}"
-    raise DataError("method", f"the tuned controller makes the loop diverge in the validation run (|y| reached "
-                              f"{peak:.3g} against {scale:.3g} in the data{radius}): the result is unusable")
+        radius = f", closed-loop pole radius {closed_loop_radius(g, result.loop.feedback):.4f}"
+    given = result.method == "none"  # (method=none evaluates the user's gains: they are at fault, not a tuner)
+    raise DataError("method.params" if given else "method",
+                    f"the {'given' if given else 'tuned'} controller makes the loop diverge in the validation run (|y| "
+                    f"reached {peak:.3g} against {scale:.3g} in the data{radius})"
+                    + (": these gains do not stabilise the plant" if given else ": the result is unusable"))
 
 
 def validate(plant: Plant, raw: Experiment, data: Experiment, result: TuningResult, m: DiscreteTF | None,

@@ -26,7 +26,14 @@ from pipeline.config.schema import TrackingSettings
 from pipeline.record.console import markdown_table
 from pipeline.record.links import runs_url
 from pipeline.tools.paper_tables import LAYOUTS
-from pipeline.tracking.store import DEFAULT_EXPERIMENT, bound_http_retries, check_store, resolve_uri, store_lock
+from pipeline.tracking.store import (
+    DEFAULT_EXPERIMENT,
+    bound_http_retries,
+    check_store,
+    db_path,
+    resolve_uri,
+    store_lock,
+)
 
 
 def runs_frame(uri: str | None = None, experiment: str = DEFAULT_EXPERIMENT, sweep: str | None = None,
@@ -48,8 +55,7 @@ def runs_frame(uri: str | None = None, experiment: str = DEFAULT_EXPERIMENT, swe
     bound_http_retries()
     try:
         with store_lock(uri):
-            if uri.startswith("sqlite:///"):
-                db = Path(uri[len("sqlite:///"):])
+            if (db := db_path(uri)) is not None:
                 if not db.exists():
                     raise SystemExit(f"error: no MLflow store at {db} (run the pipeline first, or give --uri)")
                 check_store(db)

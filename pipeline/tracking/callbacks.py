@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import logging
 import os
+import shlex
+import shutil
+import socket
 import sys
 from pathlib import Path
 from typing import Any
@@ -19,7 +22,16 @@ from omegaconf import DictConfig
 
 from methods.core.errors import one_line
 from pipeline.config.context import LaunchSpec, launch_spec, pin_sweep_dir
-from pipeline.config.environment import DOWN_ENV, KEYS_ENV, PARENT_ENV, SIZE_ENV, URI_ENV, sweep_keys, sweep_size
+from pipeline.config.environment import (
+    DOWN_ENV,
+    KEYS_ENV,
+    LAUNCHER_ENV,
+    PARENT_ENV,
+    SIZE_ENV,
+    URI_ENV,
+    sweep_keys,
+    sweep_size,
+)
 from pipeline.record import names
 from pipeline.record.links import runs_url
 from pipeline.tracking.store import client, prepare, process_tags
@@ -47,8 +59,8 @@ def check_output_dir(folder: Path, key: str) -> None:
 
 def check_launcher(config: Any) -> None:
     """The launcher's own settings that would fail with a traceback or hang (joblib's
-    ``n_jobs: 0``; Ray's ``num_cpus: 0``, which starts no job): one ``error:`` line and exit 1,
-    before the sweep's parent run exists."""
+    ``n_jobs: 0``; Ray's ``num_cpus: 0``, which starts no job; SLURM without ``sbatch``): one
+    ``error:`` line and exit 1, before the sweep's parent run exists."""
     from omegaconf import OmegaConf
 
     checks = (("hydra.launcher.n_jobs", lambda v: isinstance(v, int) and not isinstance(v, bool) and v != 0,
@@ -60,6 +72,12 @@ def check_launcher(config: Any) -> None:
         if value is not None and not ok(value):
             print(f"error: {key}: must be {what}, got {value!r}", file=sys.stderr, flush=True)
             raise SystemExit(1)
+    target = str(OmegaConf.select(config, "hydra.launcher._target_", default="") or "")
+    if target.endswith("SlurmLauncher") and shutil.which("sbatch") is None:
+        print("error: hydra/launcher=slurm: sbatch is not on this machine's PATH (no SLURM cluster here): launch "
+              "from a login node of the cluster, or sweep here with hydra/launcher=joblib (or submitit_local)",
+              file=sys.stderr, flush=True)
+        raise SystemExit(1)
 
 
 def _size(axes: dict[str, list[str]]) -> int:
@@ -112,6 +130,7 @@ class PipelineCallback(Callback):
             os.environ[KEYS_ENV] = ",".join(spec.axes)
         check_output_dir(spec.sweep_dir, "hydra.sweep.dir")
         check_launcher(config)
+        os.environ[LAUNCHER_ENV] = f"{socket.gethostname()}:{os.getpid()}"  # (workers stop when it is gone)
         pin_sweep_dir(config)
         uri, exp_id = self._setup(spec)
         if not uri:
@@ -180,9 +199,9 @@ class PipelineCallback(Callback):
                 self._close_parent(jobs, failures, table, sweep_dir, expected)
             except Exception as err:  # noqa: BLE001 - the jobs' own runs are closed already
                 log.warning("MLflow parent run could not be closed (%s)", one_line(err))
-            print(f"MLflow sweep: {runs_url(self._uri, self._exp)}" + (
-                "" if self._uri.startswith("http") else f"  (after: mlflow ui --backend-store-uri {self._uri})"),
-                flush=True)
+            serve = "" if self._uri.startswith("http") else \
+                f"  (after: mlflow ui --backend-store-uri {shlex.quote(self._uri)})"
+            print(f"MLflow sweep: {runs_url(self._uri, self._exp)}{serve}", flush=True)
             os.environ.pop(PARENT_ENV, None)
         for key in (SIZE_ENV, KEYS_ENV, DOWN_ENV):
             os.environ.pop(key, None)

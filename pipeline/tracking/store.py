@@ -44,7 +44,24 @@ def resolve_uri(settings: TrackingSettings, launch_dir: str | Path) -> tuple[str
     if settings.uri:
         return str(settings.uri), None
     root = Path(settings.root or Path(launch_dir) / "outputs").resolve()
-    return f"sqlite:///{root / 'mlflow.db'}", (root / "mlartifacts").as_uri()
+    return sqlite_uri(root / "mlflow.db"), (root / "mlartifacts").as_uri()
+
+
+def sqlite_uri(db: Path) -> str:
+    """The SQLAlchemy URI of the SQLite file ``db``, percent-encoded: a ``?``, ``#`` or space in a
+    folder name would otherwise start the URI's query or fragment (SQLAlchemy decodes it back)."""
+    from urllib.parse import quote
+
+    return f"sqlite:///{quote(str(db))}"
+
+
+def db_path(uri: str) -> Path | None:
+    """The SQLite file of a ``sqlite:///`` URI (decoded), or None for another store."""
+    from urllib.parse import unquote
+
+    if not uri.startswith("sqlite:///"):
+        return None
+    return Path(unquote(uri[len("sqlite:///"):].partition("?")[0]))
 
 
 def client(uri: str) -> MlflowClient:
@@ -58,15 +75,11 @@ class TrackingError(UserError, RuntimeError):
     """The tracking store or server cannot be used (the run goes on untracked unless required)."""
 
 
-def _db_path(uri: str) -> Path | None:
-    return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") else None
-
-
 @contextmanager
 def store_lock(uri: str):
     """Serialise store creation and experiment set-up across processes: an exclusive lock on a
     file next to the SQLite store (two processes migrating a new store at once corrupt it)."""
-    db = _db_path(uri)
+    db = db_path(uri)
     if db is None or fcntl is None:
         yield
         return
@@ -141,11 +154,17 @@ def ensure_experiment(uri: str, name: str, artifact_root: str | None) -> str:
         bound_http_retries()
         check_server(uri)
     with store_lock(uri):
-        db = _db_path(uri)
+        db = db_path(uri)
         if db is not None:
             check_store(db)
         store = client(uri)
-        exp = store.get_experiment_by_name(name)
+        try:
+            exp = store.get_experiment_by_name(name)
+        except Exception as err:
+            if "401" in str(err) or "not authenticated" in str(err).lower():
+                raise TrackingError(f"the tracking server {uri} asks for a login: set MLFLOW_TRACKING_USERNAME and "
+                                    "MLFLOW_TRACKING_PASSWORD (ddtune-server prints both)") from None
+            raise
         if exp is None:
             location = f"{artifact_root}/{name}" if artifact_root else None
             exp_id = store.create_experiment(name, artifact_location=location)
