@@ -440,6 +440,34 @@ def test_a_server_beyond_loopback_needs_expose_and_logs_in(capsys, monkeypatch, 
     assert "has no authentication (--no-auth): every machine that reaches the port" in capsys.readouterr().err
 
 
+def test_a_port_held_only_in_time_wait_is_free_for_a_restart():
+    """A server stopped mid-sweep leaves its port in TIME_WAIT (the side that closes first keeps
+    it): a plain bind fails there, and the restart's check, binding with SO_REUSEADDR as
+    mlflow server does, finds it free."""
+    from pipeline.tracking.server import port_free
+
+    srv = socket.socket()
+    srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port = srv.getsockname()[1]
+    client = socket.create_connection(("127.0.0.1", port))
+    conn, _ = srv.accept()
+    conn.close()  # (the server's side closes first: its port enters TIME_WAIT)
+    time.sleep(0.1)
+    client.close()
+    srv.close()
+    plain = socket.socket()
+    with pytest.raises(OSError):
+        plain.bind(("127.0.0.1", port))
+    plain.close()
+    assert port_free("127.0.0.1", port)
+    with socket.socket() as busy:  # (a port that is listened on is not)
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        assert not port_free("127.0.0.1", busy.getsockname()[1])
+
+
 @pytest.mark.cli
 def test_a_server_with_authentication_tracks_only_jobs_that_log_in(tmp_path):
     """ddtune-server --auth: a request without the printed login is refused (401); a run with it is

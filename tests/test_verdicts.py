@@ -153,3 +153,11 @@ def test_reference_model_auto_scales_to_a_periodic_record_with_dead_time(run):
     assert rec["status"] == "ok", rec["error"]
     said = [n for n in rec["notes"] if n.startswith("method.reference_model: auto gives M(s) = 1/(")]
     assert said and "mean response to the reference's largest edge" in said[0], rec["notes"]
+
+
+def test_a_plant_far_slower_than_the_experiment_is_never_improved(run):
+    """G = 1/(10⁶ s + 1) over 30 s: the output barely moves (J0 ≈ 3e-8), so J proves nothing and no
+    settling time exists to compare; the run says suspect, not improved."""
+    doc, _ = run("plant=tf", "plant.num=[1]", "plant.den=[1e6,1]")
+    assert doc["status"] == "ok" and doc["verdict"] == "suspect", doc["verdict"]
+    assert any("no settling times to compare" in r for r in doc["reasons"]), doc["reasons"]
