@@ -29,6 +29,6 @@ def test_the_radius_of_a_long_delay_loop_equals_the_largest_root(delay, kp, zero
 def test_the_root_count_is_the_argument_principle():
     """z³⁰⁰ = 0.9³⁰⁰ has its 300 roots on |z| = 0.9: all outside 0.89, none outside 0.91."""
     p = np.r_[1.0, np.zeros(299), -0.9 ** 300]
-    assert _roots_outside(p, np.log(0.89), 1 << 20) == 300
-    assert _roots_outside(p, np.log(0.91), 1 << 20) == 0
+    assert _roots_outside(p, np.log(0.89)) == 300
+    assert _roots_outside(p, np.log(0.91)) == 0
     assert spectral_radius(p) == pytest.approx(0.9, rel=1e-6)

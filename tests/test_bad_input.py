@@ -144,8 +144,10 @@ CASES = {
                               "optimiser.n_particles: must be a whole number in [2, 10000]"),
     # a setting the group does not have: its key, the settings it has, the nearest one
     "a misspelt plant setting": (["+plant.nosie_std=0.1"], "plant.nosie_std: not a setting of LinearPlant (plant); its "
-                                                           "settings are num, den, ts"),
-    "the nearest setting": (["+plant.nosie_std=0.1"], "did you mean plant.noise_std?"),
+                                                           "settings are num, den, ts, sample_time, discretisation, "
+                                                           "noise_std, seed, input_limits, input_quantum, "
+                                                           "output_quantum, name, delay_s: did you mean "
+                                                           "plant.noise_std?"),
     "bounds for an online method": (["method=frit_rls", "controller=pid_filtered", "+method.bounds={lb:{KP:0}}"],
                                     "method.bounds: not a setting of FRITRLS (method)"),
     # values each plant, source and method checks

@@ -76,6 +76,10 @@ def closed_loop_poles(g: DiscreteTF, c: DiscreteTF) -> np.ndarray:
     return np.roots(p) if p.size > 1 else np.array([])
 
 
+#: Up to this delay (in samples) the closed-loop poles are the companion matrix's eigenvalues.
+ROOTS_DEGREE = 120
+
+
 def closed_loop_radius(g: DiscreteTF, c: DiscreteTF) -> float:
     """The largest closed-loop pole magnitude of plant ``g`` and feedback controller ``c`` (< 1: stable).
 
@@ -87,11 +91,11 @@ def closed_loop_radius(g: DiscreteTF, c: DiscreteTF) -> float:
     method. A count of the roots beyond 1.00001 times the largest (the argument principle) confirms
     it; where it does not, the roots are computed after all.
     """
-    p = characteristic_polynomial(g, c)
     d = g.relative_degree
-    if p.size - 1 <= ROOTS_DEGREE or d <= ROOTS_DEGREE:
-        return spectral_radius(p)
+    if d <= ROOTS_DEGREE:
+        return spectral_radius(characteristic_polynomial(g, c))
     q, r = np.convolve(g.a, c.a), np.convolve(g.b[d:], c.b)
+    p = _pad_add(q, np.concatenate([np.zeros(d), r]))  # (the characteristic polynomial Q + xᵈ R)
     ring = _ring_roots(q, r, d)
     with np.errstate(all="ignore"):
         ring = ring[np.abs(ring) <= 1.001 * np.nanmin(np.abs(ring))]  # (the largest |z| = 1/|x| only)
@@ -110,14 +114,10 @@ def closed_loop_radius(g: DiscreteTF, c: DiscreteTF) -> float:
         return spectral_radius(p)
     radius = float(np.max(1.0 / np.abs(x[done])))
     p = np.trim_zeros(p, "b")
-    confirmed = _roots_outside(p, np.log(radius) + 1e-5, 1 << 20) == 0  # (none beyond radius (1 + 1e-5))
+    confirmed = _roots_outside(p, np.log(radius) + 1e-5) == 0  # (none beyond radius (1 + 1e-5))
     if confirmed and radius < 1.0 <= radius * (1 + 1e-5):
-        confirmed = _roots_outside(p, 0.0, 1 << 20) == 0  # (and none beyond the unit circle: stable)
+        confirmed = _roots_outside(p, 0.0) == 0  # (and none beyond the unit circle: stable)
     return radius if confirmed else spectral_radius(p)
-
-
-#: Up to this degree (or delay, in samples) the closed-loop poles are the companion matrix's eigenvalues.
-ROOTS_DEGREE = 120
 
 
 def spectral_radius(p: np.ndarray) -> float:
@@ -149,7 +149,7 @@ def _ring_roots(q: np.ndarray, r: np.ndarray, d: int, iterations: int = 200) -> 
     return x
 
 
-def _roots_outside(p: np.ndarray, log_rho: float, max_m: int) -> int | None:
+def _roots_outside(p: np.ndarray, log_rho: float, max_m: int = 1 << 20) -> int | None:
     """How many roots of p(z⁻¹) lie outside |z| = exp(log_rho) (the argument principle: minus the
     winding number about 0 of Σ pₖ ρ⁻ᵏ e^{−jωk}, by FFT on a grid where the phase moves less than
     π/2 between points); None when ``max_m`` points do not resolve it (a root that close to the circle)."""

@@ -76,11 +76,19 @@ def nonnegative(value: Any, key: str, unit: str = "") -> float:
 LIMITS = {
     "delay_samples": 1_000,       # plant.delay_s / plant.sample_time: the loop's polynomials grow with it
     "repeats": 1_000,             # acquire.repeats, validate.repeats
-    "warmup_samples": 10_000_000,  # acquire.warmup_s / plant.sample_time, and all runs together (repeats)
+    "samples": 10_000_000,        # one signal (data.duration, acquire.warmup_s / plant.sample_time) and all
+                                  # runs together (acquire.repeats, validate.repeats): 80 MB per signal
     "fir_order": 1_000,           # controller.order
     "particles": 10_000,          # optimiser.n_particles, optimiser.popsize
     "iterations": 1_000_000,      # optimiser.iters, optimiser.max_iter
 }
+
+
+def samples(n: float, key: str, said: str) -> None:
+    """Refuse ``n`` samples beyond ``LIMITS["samples"]``, with ``said`` telling how they add up
+    (``"1e+09 s is 100,000,000,000 samples"``)."""
+    if n > LIMITS["samples"]:
+        raise ConfigError(key, f"{said}, above the limit of {LIMITS['samples']:,} (methods.core.checks.LIMITS)")
 
 
 def whole(value: Any, key: str, low: int | None = None, high: int | None = None, unit: str = "") -> int:

@@ -16,14 +16,15 @@ file, a missing column, text or NaN/inf in a column, columns of different length
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from methods.core.errors import DataError
 
-__all__ = ["MAX_LEVEL", "read_columns", "sample_time", "write_csv"]
+__all__ = ["MAX_LEVEL", "atomic", "read_columns", "sample_time", "write_csv"]
 
 #: The largest magnitude of a value in a data file or of a signal's level (beyond it a logging
 #: error or the wrong units is likelier than data, and a simulation would overflow).
@@ -93,12 +94,20 @@ def write_csv(path: Path, columns: Mapping[str, np.ndarray], digits: int = 17) -
     to a temporary name and renamed: complete or absent."""
     import pandas as pd
 
-    tmp = path.with_name(path.name + ".tmp")  # (atomic: a full disk leaves no half file)
-    try:
+    with atomic(path) as tmp:
         pd.DataFrame({k: np.asarray(v) for k, v in columns.items()}).to_csv(tmp, index=False,
                                                                            float_format=f"%.{digits}g")
+    return path
+
+
+@contextmanager
+def atomic(path: Path) -> Iterator[Path]:
+    """A temporary name to write ``path`` under, renamed over it when the block ends: the file is
+    complete or absent (a full disk leaves no half file and no temporary one)."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        yield tmp
         tmp.replace(path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    return path

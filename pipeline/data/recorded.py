@@ -56,6 +56,7 @@ class RecordedData:
         self.loop = checks.choice(loop, "loop", ("closed", "open"))
         gains = checks.optional(checks.mapping, initial_params, "initial_params", "named gains {KP: .., KI: ..}")
         self.initial_params = None if gains is None else dict(gains)
+        self._read: dict[tuple[str, Path], Any] = {}  # (each file read and checked once per run)
 
     def resolved(self, base_dir: Path | None) -> Path:
         return self.path if self.path.is_absolute() or base_dir is None else base_dir / self.path
@@ -74,8 +75,11 @@ class RecordedData:
         whose ``loop`` agrees with ``plant.loop`` and whose ``initial_params`` are named numbers (its
         ``ts`` is checked against the file's time column by :meth:`load`)."""
         side = sidecar_path(self.resolved(base_dir))
-        if not side.is_file():
-            return {}
+        if ("sidecar", side) not in self._read:
+            self._read["sidecar", side] = self._check_sidecar(side) if side.is_file() else {}
+        return self._read["sidecar", side]
+
+    def _check_sidecar(self, side: Path) -> dict[str, Any]:
         key = str(side)
         try:
             doc = json.loads(side.read_text())
@@ -110,6 +114,11 @@ class RecordedData:
             mismatched column lengths, or a non-uniform or non-increasing time column.
         """
         path = self.resolved(base_dir)
+        if ("data", path) not in self._read:  # (the automatic reference model reads it before acquire does)
+            self._read["data", path] = self._load(path, base_dir)
+        return self._read["data", path]
+
+    def _load(self, path: Path, base_dir: Path | None) -> Experiment:
         key = str(path)
         arrays = read_columns(path, REQUIRED, OPTIONAL)
         meta = {"plant": self.name, "loop": self.loop, "source": key, "recorded": True}

@@ -23,9 +23,6 @@ from methods.core.step import step_index
 from methods.core.transfer import DiscreteTF, tf_from_config
 from pipeline.data.files import MAX_LEVEL, read_columns, sample_time
 
-#: The most samples one experiment may have (10 million: 80 MB per signal).
-MAX_SAMPLES = 10_000_000
-
 
 @dataclass(frozen=True)
 class Signal(ABC):
@@ -62,10 +59,8 @@ class Signal(ABC):
 
     def time(self, ts: float) -> np.ndarray:
         samples = self.duration / ts
-        if samples > MAX_SAMPLES:
-            raise ConfigError("duration", f"{self.duration:g} s at a sampling time of {ts:g} s is {samples:.3g} "
-                                          f"samples, above the limit of {MAX_SAMPLES:,} "
-                                          "(pipeline.data.sources.MAX_SAMPLES)")
+        checks.samples(samples, "duration", f"{self.duration:g} s at a sampling time of {ts:g} s is {samples:.3g} "
+                                            "samples")
         n = int(round(samples))
         if n < 2:
             raise ConfigError("duration", f"{self.duration} s is shorter than two samples of {ts} s")
@@ -258,9 +253,8 @@ class FileSignal(Signal):
             t_new = np.arange(int(np.floor(t_file[-1] / ts + 1e-9)) + 1) * ts
             x, t_file = np.interp(t_new, t_file, x), t_new
         lead = self.start / ts  # (before start the signal is its offset, as for every source)
-        if lead + x.size > MAX_SAMPLES:
-            raise ConfigError("start", f"{self.start:g} s before the file's {x.size:,} samples are {lead + x.size:.3g} "
-                                       f"samples, above the limit of {MAX_SAMPLES:,}")
+        checks.samples(lead + x.size, "start", f"{self.start:g} s before the file's {x.size:,} samples are "
+                                               f"{lead + x.size:.3g} samples")
         lead = int(round(lead))
         if self.duration is not None:
             n = int(round(self.duration / ts))

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from methods.core.errors import one_line
-from pipeline.data.files import write_csv
+from pipeline.data.files import atomic, write_csv
 from pipeline.data.recorded import sidecar, sidecar_path, to_frame
 from pipeline.record import plots
 from pipeline.stages.state import JobState
@@ -61,15 +61,9 @@ def summary(status: str, error: str | None, choices: Mapping[str, str], seed: in
 
 
 def write_json(path: Path, doc: Mapping[str, Any]) -> Path:
-    """Write atomically (a temporary file renamed over ``path``); on failure (a full disk) no
-    temporary file is left behind."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    try:
+    """Write atomically (:func:`~pipeline.data.files.atomic`): complete or absent."""
+    with atomic(path) as tmp:
         tmp.write_text(json.dumps(_clean(doc), indent=2, sort_keys=False) + "\n")
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
 
 

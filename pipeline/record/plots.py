@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from methods.core.results import Prediction
+from pipeline.data.files import atomic
 from pipeline.record.console import headline
 from pipeline.stages.prediction import prediction_notes
 from pipeline.stages.state import JobState
@@ -34,15 +35,11 @@ def _figure(rows: int):
 
 
 def _save(plt, fig, path: Path) -> Path:
-    """Save atomically (a temporary file renamed over ``path``): a full disk leaves no half figure."""
-    tmp = path.with_name(path.name + ".tmp")
+    """Save atomically (:func:`~pipeline.data.files.atomic`): a full disk leaves no half figure."""
     try:
-        fig.tight_layout()
-        fig.savefig(tmp, dpi=72, format=path.suffix.lstrip(".") or "png")
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        with atomic(path) as tmp:
+            fig.tight_layout()
+            fig.savefig(tmp, dpi=72, format=path.suffix.lstrip(".") or "png")
     finally:
         plt.close(fig)
     return path

@@ -56,13 +56,9 @@ def acquire(plant: Plant, source: Signal, controller: LinearController | None, t
     except ConfigError as err:
         raise err.within("data") from None
     n_warm = int(round(settings.warmup_s / ts))
-    if n_warm > checks.LIMITS["warmup_samples"]:
-        raise ConfigError("acquire.warmup_s", f"{settings.warmup_s:g} s is {n_warm:,} samples of {ts:g} s, above the "
-                                              f"limit of {checks.LIMITS['warmup_samples']:,}")
-    if sig.size * settings.repeats > checks.LIMITS["warmup_samples"]:
-        raise ConfigError("acquire.repeats", f"{settings.repeats} runs of {sig.size:,} samples are "
-                                             f"{sig.size * settings.repeats:,} samples, above the limit of "
-                                             f"{checks.LIMITS['warmup_samples']:,}")
+    checks.samples(n_warm, "acquire.warmup_s", f"{settings.warmup_s:g} s is {n_warm:,} samples of {ts:g} s")
+    checks.samples(sig.size * settings.repeats, "acquire.repeats", f"{settings.repeats} runs of {sig.size:,} samples "
+                                                                   f"are {sig.size * settings.repeats:,} samples")
     c0 = None
     if settings.loop == "open":
         plant.require_open_loop_stable("acquire.loop")

@@ -19,7 +19,7 @@ import numpy as np
 from methods.base import Method
 from methods.core import checks
 from methods.core.analysis import closed_loop_dc_gain, closed_loop_radius, has_integrator, loop_margins
-from methods.core.errors import ConfigError, DataError
+from methods.core.errors import DataError
 from methods.core.experiment import Experiment
 from methods.core.results import LoopController, TuningResult
 from methods.core.seeds import Streams
@@ -236,9 +236,8 @@ def validate(plant: Plant, raw: Experiment, data: Experiment, result: TuningResu
         (None: no prediction), the predictor it uses, and the controller that took the data; the
         prediction is compared with the simulator's truth (:mod:`pipeline.stages.prediction`).
     """
-    if raw.n * repeats > checks.LIMITS["warmup_samples"]:
-        raise ConfigError("validate.repeats", f"{repeats} runs of {raw.n:,} samples are {raw.n * repeats:,} samples, "
-                                              f"above the limit of {checks.LIMITS['warmup_samples']:,}")
+    checks.samples(raw.n * repeats, "validate.repeats", f"{repeats} runs of {raw.n:,} samples are "
+                                                       f"{raw.n * repeats:,} samples")
     g = plant.linear_model()
     start_gain = initial_gain(g, result, theta0, plant.is_linear)
     metrics = {**initial_metrics(raw, m), **initial_step_figures(raw, start_gain),

@@ -52,14 +52,14 @@ def _has_auth_app() -> bool:
 AUTH_USER = "ddtune"
 
 
-def auth_config(root: Path) -> tuple[Path, Path]:
+def auth_config(root: Path) -> tuple[Path, Path, str]:
     """MLflow's basic-auth config under ``root`` (its users in ``basic_auth.db``, nobody but the
     admin allowed anything) and the file holding the admin's password, made once (mode 600) and
     kept: the jobs read it as ``MLFLOW_TRACKING_PASSWORD``. The key of the UI's CSRF tokens is made
-    once beside it (``server-secret``) unless ``MLFLOW_FLASK_SERVER_SECRET_KEY`` is set."""
+    once beside it (``server-secret``) and returned."""
     import secrets
 
-    for name in ("server-password", "server-secret"):  # (the secret: the key of the UI's CSRF tokens)
+    for name in ("server-password", "server-secret"):
         if not (root / name).exists():
             fd = os.open(root / name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
             with os.fdopen(fd, "w") as fh:
@@ -71,7 +71,7 @@ def auth_config(root: Path) -> tuple[Path, Path]:
                    f"admin_username = {AUTH_USER}\nadmin_password = {password.read_text().strip()}\n"
                    "authorization_function = mlflow.server.auth:authenticate_request_basic_auth\n")
     os.chmod(ini, 0o600)
-    return ini, password
+    return ini, password, (root / "server-secret").read_text().strip()
 
 
 def public_uri(host: str, port: int) -> str:
@@ -152,9 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     root.mkdir(parents=True, exist_ok=True)
     env = {**os.environ}
     if auth:
-        ini, password = auth_config(root)
+        ini, password, secret = auth_config(root)
         env["MLFLOW_AUTH_CONFIG_PATH"] = str(ini)
-        env.setdefault("MLFLOW_FLASK_SERVER_SECRET_KEY", (root / "server-secret").read_text().strip())
+        env.setdefault("MLFLOW_FLASK_SERVER_SECRET_KEY", secret)  # (unless the user set one for several servers)
     uri = public_uri(args.host, args.port)
     local = f"http://127.0.0.1:{args.port}" if args.host in ("0.0.0.0", "::") else uri
     # MLflow 3's server also starts a job runner (a pool of consumer processes for GenAI jobs) that
