@@ -141,6 +141,10 @@ class Tuner(Protocol):
 
     def step(self, r: float, y: float) -> float: ...
 
+    def kernel_spec(self) -> dict[str, Any] | None:
+        """Its filters and settings for a compiled online loop, before its first step (None: none)."""
+        ...
+
 
 @dataclass(frozen=True, eq=False)
 class OnlineRun:

@@ -125,48 +125,71 @@ class OnlineTuner:
         self._m_u = FilterState(self.m)
         self._xi_f = [FilterState(b) for b in self.basis]
         self._e_f = [FilterState(b) for b in self.basis]
+        self._xi_steps = [f.step for f in self._xi_f]
+        self._e_steps = [f.step for f in self._e_f]
         self.rls = RLS(self.theta0, self.gamma, self.lam)
         self.theta = [float(v) for v in self.theta0]
         self._theta_hat_prev = list(self.theta)
         self._comp = DeadZoneCompensator(self.compensator_a) if self.compensator_a else None
         self.history: list[list[float]] = []
 
+    def kernel_spec(self) -> dict[str, Any] | None:
+        """The tuner's filters and settings for the compiled online loop
+        (:mod:`pipeline.stages.compiled`), in its order, as :meth:`reset` leaves them; None once it
+        has stepped (the kernel starts from θ₀)."""
+        if self.history:
+            return None
+        filters = [FilterState(b) for b in self.basis]
+        size = max(len(f.b) for f in filters)
+        pad = lambda c: np.pad(np.asarray(c, dtype=float), (0, size - len(c)))
+        m, om = self._m_u, self._one_minus_m
+        return {"fb_b": np.array([pad(f.b) for f in filters]), "fb_a": np.array([pad(f.a) for f in filters]),
+                "om_b": np.array(om.b, dtype=float), "om_a": np.array(om.a, dtype=float),
+                "m_b": np.array(m.b, dtype=float), "m_a": np.array(m.a, dtype=float),
+                "theta0": np.array(self.theta0, dtype=float), "gamma": float(self.gamma), "lam": float(self.lam),
+                "alpha": float(self.alpha), "nonnegative": bool(self.nonnegative),
+                "comp_a": float(self.compensator_a or 0.0), "reg_a": float(self.regressor_a or 0.0),
+                "feedback_gain": float(self.feedback_gain or 0.0), "two_dof": bool(self.two_dof),
+                "frozen": bool(self.frozen)}
+
     def step(self, r: float, y: float) -> float:
         """One sample: update the gains from y(k) and the past inputs, then return u(k)."""
         a = self.alpha
         theta = self.theta
+        n = len(theta)
         if not self.frozen:
             # (8) uses θ̂(k−1): the estimate before this sample's update
             prev = self._theta_hat_prev
-            for i in range(len(theta)):
+            for i in range(n):
                 v = (1 - a) * theta[i] + a * prev[i]
                 theta[i] = v if (v > 0.0 or not self.nonnegative) else 0.0
-        if self.two_dof:
-            xi = [f.step(y) for f in self._xi_f]  # (9): ξ = ψ(z) y
+        two_dof = self.feedback_gain is not None
+        if two_dof:
+            xi = [f(y) for f in self._xi_steps]  # (9): ξ = ψ(z) y
         else:
             w = self._one_minus_m.step(y)
-            xi = [f.step(w) for f in self._xi_f]  # (2): ξ = φ(z)(1 − M) y
+            xi = [f(w) for f in self._xi_steps]  # (2): ξ = φ(z)(1 − M) y
         d = self._m_u.output  # (3): M is strictly proper, d(k) needs u up to k−1 only
         if not self.frozen:
             self._theta_hat_prev = list(self.rls.update(xi, d))  # (5)–(7)
-        n = len(theta)
-        if self.two_dof:
+        e_steps = self._e_steps
+        if two_dof:
             y_d = self._m_r.output  # M r(k), strictly proper
             self._m_r.step(r)
             ff = 0.0
             for i in range(n):
-                ff += theta[i] * self._e_f[i].step(r)  # C_ff(θ) r = θᵀψ(z) r
+                ff += theta[i] * e_steps[i](r)  # C_ff(θ) r = θᵀψ(z) r
             u_c = ff + self.feedback_gain * (y_d - y)  # + C_fb (M r − y)
         else:
             e = r - y
             u_c = 0.0
             for i in range(n):
-                u_c += theta[i] * self._e_f[i].step(e)  # u = θᵀφ(z) e
+                u_c += theta[i] * e_steps[i](e)  # u = θᵀφ(z) e
         u_reg = u_c
         if self.regressor_a:
             u_reg = float(np.sign(u_c) * max(abs(u_c) - self.regressor_a, 0.0))
         self._m_u.step(u_reg)
-        self.history.append(list(theta))
+        self.history.append(theta.copy())
         return self._comp(u_c) if self._comp else u_c
 
 

@@ -76,6 +76,15 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
         log.error("run failed: %s", error)
         log.debug("%s", traceback.format_exc())
 
+    with signals_deferred():  # (a second SIGTERM, e.g. a worker pool's shutdown, waits for the records)
+        doc, verdict, untracked = _record(ctx, job, status, error, first, untracked, tracker, settings)
+    return _report(ctx, doc, verdict, doc["status"], doc["error"], untracked, tracker, first.tracking.required,
+                   settings.failing if settings is not None and not doc["error"] else frozenset())
+
+
+def _record(ctx: JobContext, job: JobState, status: str, error: str | None, first: config.Early, untracked: str | None,
+            tracker: Tracker | None, settings: Settings | None) -> tuple[dict[str, Any], Verdict, str | None]:
+    """summary.json, the run folder's files and the MLflow run: (summary, verdict, why untracked)."""
     doc, verdict = _summary(ctx, job, status, error, first, untracked, tracker)
     try:
         files = artifacts.write_outputs(ctx.out_dir, job, doc, error, figures=settings.figures if settings else True,
@@ -94,8 +103,7 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
         except Exception as err:  # noqa: BLE001 - the results are safe in the run folder
             untracked = one_line(err)
             log.warning("MLflow logging failed (%s); the results are in %s", untracked, ctx.out_dir)
-    return _report(ctx, doc, verdict, status, error, untracked, tracker, first.tracking.required,
-                   settings.failing if settings is not None and not error else frozenset())
+    return doc, verdict, untracked
 
 
 def _summary(ctx: JobContext, job: JobState, status: str, error: str | None, first: config.Early,
@@ -174,6 +182,26 @@ def terminate_as_interrupt() -> Iterator[None]:
     finally:
         stop.set()
         signal.signal(signal.SIGTERM, previous)
+
+
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """SIGTERM and SIGINT wait while the run's results are written and logged: a signal that
+    arrives then (a worker pool shutting down after the launcher was killed) is delivered after
+    them, so that a stopped run's summary and MLflow status are complete, never half-written."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum))
+                for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if caught:
+            os.kill(os.getpid(), caught[0])
 
 
 def _launcher_pid() -> int | None:

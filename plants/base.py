@@ -8,6 +8,7 @@ u(k). Actuator limits, quantisation, dead zones, loads and measurement noise bel
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 
@@ -84,6 +85,14 @@ class Plant(ABC):
             return ""
         return ("the prediction assumes a linear plant: this one is not (saturation, quantisation or friction); "
                 "their effect enters only as far as this data shows it, and the band does not cover it")
+
+    #: The compiled kernel that steps this plant inside the online loop (:mod:`pipeline.stages.compiled`), if any.
+    kernel: str | None = None
+
+    def kernel_spec(self, n: int) -> dict[str, Any] | None:
+        """The parameters of :attr:`kernel` after :meth:`reset`, for a run of ``n`` samples (None:
+        no kernel; the loop steps :meth:`output` and :meth:`apply` in Python)."""
+        return None
 
     def is_open_loop_stable(self) -> bool:
         """Whether an open-loop experiment stays bounded (override where known)."""

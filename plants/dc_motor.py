@@ -37,7 +37,7 @@ import numpy as np
 
 from methods.core import checks
 from methods.core.errors import ConfigError
-from methods.core.transfer import DiscreteTF, discretise
+from methods.core.transfer import DiscreteTF, discretise, realise, sample_state_space
 from plants.base import Plant
 
 
@@ -74,10 +74,8 @@ class DCMotor(Plant):
         self.gain, self.tau_mech, self.tau_elec, self.tau_fv = float(gain_rpm_per_v), tau_mech, tau_elec, tau_fv
         # motor (electrical and mechanical lags) followed by the F/V ripple filter, sampled exactly
         den = np.polymul(np.polymul([tau_elec, 1.0], [tau_mech, 1.0]), [tau_fv, 1.0])
-        import control
-
-        sysd = control.sample_system(control.ss(control.tf([self.gain], list(den))), self.sample_time, method="zoh")
-        self._a, self._b, self._c = (np.asarray(m, dtype=float) for m in (sysd.A, sysd.B[:, 0], sysd.C[0]))
+        a, b, c, _ = sample_state_space(realise(np.array([self.gain]), den), self.sample_time, "zoh")
+        self._a, self._b, self._c = (np.asarray(m, dtype=float) for m in (a, b[:, 0], c[0]))
         model = discretise(np.array([self.gain]), den, self.sample_time, "zoh")
         if input_delay:
             model = DiscreteTF(b=np.concatenate([np.zeros(input_delay), model.b]), a=model.a, ts=model.ts)

@@ -17,7 +17,7 @@ import numpy as np
 
 from methods.core import checks
 from methods.core.errors import ConfigError
-from methods.core.transfer import DiscreteTF, tf_from_config
+from methods.core.transfer import DiscreteTF, realise, sample_state_space, tf_from_config
 from plants.base import Plant
 
 
@@ -155,14 +155,11 @@ def _realisation(spec: dict, ts: float, discretisation: str, model: DiscreteTF):
     the simulation never goes through the discrete polynomial coefficients, whose rounding moves
     clustered poles (the five-fold poles of G4–G8) and the DC gain by up to a few 1e-4.
     """
-    import control
-
-    if spec.get("ts") is None:
-        sysc = control.ss(control.tf(list(np.asarray(spec["num"], float)), list(np.asarray(spec["den"], float))))
-        sysd = control.sample_system(sysc, ts, method=discretisation)
-    else:
-        sysd = control.ss(model.to_control())
-    a, b, c, d = (np.asarray(m, dtype=float) for m in (sysd.A, sysd.B, sysd.C, sysd.D))
+    if spec.get("ts") is None and discretisation != "matched":
+        sysd = sample_state_space(realise(spec["num"], spec["den"]), ts, discretisation)
+    else:  # (a discrete model, or the matched pole-zero mapping, defined on the transfer function only)
+        sysd = realise(model.num_z, model.den_z)
+    a, b, c, d = (np.asarray(m, dtype=float) for m in sysd)
     if a.shape[0] == 0 or np.any(np.abs(d) > 1e-12 * max(1.0, np.abs(c).max())):
         raise ConfigError("num", "the plant must be strictly proper (y(k) may not depend on u(k))")
     return a, b[:, 0], c[0]

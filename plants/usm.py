@@ -189,6 +189,28 @@ class UltrasonicMotor(Plant):
             self._coupling.reset()
         self._rng = np.random.default_rng(self.seed if seed is None else seed)
 
+    kernel = "usm"
+
+    def kernel_spec(self, n: int) -> dict[str, Any]:
+        """The parameters of :meth:`output` and :meth:`apply` for the compiled online loop
+        (:mod:`pipeline.stages.compiled`), in its order, after :meth:`reset`: the noise of ``n``
+        samples drawn now from the plant's stream, as ``output`` would draw it sample by sample."""
+        f = lambda v: float(v or 0.0)
+        coupling = self._coupling
+        size = 0 if coupling is None else len(coupling.b)
+        return {"ts": f(self.sample_time), "input_limit": f(self.input_limit), "input_quantum": f(self.input_quantum),
+                "dz_pos": f(self.dead_zone_pos), "dz_neg": f(self.dead_zone_neg), "load_dz": f(self.load_dead_zone),
+                "speed_gain": f(self.speed_gain), "load_speed_gain": f(self.load_speed_gain),
+                "tau": f(self.time_constant), "alpha_p": f(self._alpha), "speed_limit": f(self.speed_limit),
+                "friction_ripple": f(self.friction_ripple), "ripple_period": f(self.ripple_period_deg),
+                "encoder": f(self.encoder_resolution), "noise_std": f(self.noise_std),
+                "noise": self._rng.standard_normal(n) if self.noise_std else np.zeros(max(n, 1)),
+                "speed_ripple": f(self.speed_ripple), "stiction": f(self.stiction), "stick_speed": f(self.stick_speed),
+                "delay": int(self.input_delay), "load": bool(self.load),
+                "schedule": np.array(self.load_schedule, dtype=float).reshape(-1, 2),
+                "cb": np.array(coupling.b if size else [], dtype=float),
+                "ca": np.array(coupling.a if size else [], dtype=float)}
+
     def loaded(self, t: float) -> bool:
         if self.load_schedule:
             for on, off in self.load_schedule:  # noqa: SIM110 - a plain loop: this runs every sample

@@ -32,3 +32,46 @@ def test_the_root_count_is_the_argument_principle():
     assert _roots_outside(p, np.log(0.89)) == 300
     assert _roots_outside(p, np.log(0.91)) == 0
     assert spectral_radius(p) == pytest.approx(0.9, rel=1e-6)
+
+
+def test_the_schur_test_agrees_with_the_roots():
+    """schur_stable(a) ⇔ every root of a(z⁻¹) inside the unit circle, on 3000 random polynomials of
+    degree 1–6 (near the circle too) and the edge cases: a root on the circle, NaN, a zero a₀."""
+    from methods.core.analysis import schur_stable
+
+    rng = np.random.default_rng(3)
+    for _ in range(3000):
+        a = np.concatenate([[1.0], rng.normal(0, rng.choice([0.3, 1.0, 2.0]), rng.integers(1, 7))])
+        radius = np.max(np.abs(np.roots(a)))
+        if abs(radius - 1) > 1e-9:
+            assert schur_stable(a) == (radius < 1), a
+    assert not schur_stable(np.array([1.0, -1.0])) and schur_stable(np.array([1.0, -0.999]))
+    assert not schur_stable(np.array([1.0, np.nan])) and not schur_stable(np.array([0.0, 1.0]))
+    assert schur_stable(np.array([1.0])) and schur_stable(np.array([2.0, 0.5, 0.0]))
+
+
+def test_sampling_and_realisations_equal_python_control():
+    """discretise, realise and sample_state_space (SciPy) give python-control's coefficients and
+    matrices exactly, for every preset plant and discretisation python-control samples with SciPy."""
+    import control
+    import yaml
+
+    from helpers import CONF
+    from methods.core.transfer import discretise, realise, sample_state_space
+
+    for path in sorted(CONF.glob("plant/g*.yaml")):
+        spec = yaml.safe_load(path.read_text())
+        num, den = np.asarray(spec["num"], float), np.asarray(spec["den"], float)
+        for method in ("zoh", "foh", "tustin", "euler", "backward_diff"):
+            ours = discretise(num, den, 0.05, method)
+            theirs = DiscreteTF.from_control(control.sample_system(control.tf(num, den), 0.05, method=method))
+            np.testing.assert_array_equal(ours.b, theirs.b)
+            np.testing.assert_array_equal(ours.a, theirs.a)
+            sysd = control.sample_system(control.ss(control.tf(num, den)), 0.05, method=method)
+            for mine, ref in zip(sample_state_space(realise(num, den), 0.05, method), (sysd.A, sysd.B, sysd.C, sysd.D)):
+                np.testing.assert_array_equal(mine, ref)
+    matched = discretise(np.array([1.0, 2.0]), np.array([1.0, 3.0, 2.0]), 0.1, "matched")
+    ref = control.sample_system(control.tf([1.0, 2.0], [1.0, 3.0, 2.0]), 0.1, method="matched")
+    np.testing.assert_allclose(matched.a, DiscreteTF.from_control(ref).a)
+    a, b, c, d = realise(np.array([2.5]), np.array([1.0]))
+    assert a.shape == (0, 0) and b.shape == (0, 1) and c.shape == (1, 0) and d[0, 0] == 2.5

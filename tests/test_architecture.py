@@ -213,3 +213,17 @@ def test_readme_worked_example_of_a_new_method(tmp_path, monkeypatch, store):
                                      f"hydra.searchpath=[file://{tmp_path / 'conf'}]")
     assert doc["status"] == "ok", doc["error"]
     assert doc["params"] == pytest.approx(small.params, rel=1e-9)
+
+
+def test_a_run_without_plots_imports_neither_python_control_nor_matplotlib():
+    """python-control (which imports matplotlib.pyplot) and matplotlib cost a plots=false run a third
+    of its imports: the run's path samples and realises with SciPy, and plots import matplotlib."""
+    code = ("import sys\nfrom pipeline import config\nfrom pipeline.stages.execute import execute\n"
+            "from pipeline.stages.state import JobState\n"
+            "from pathlib import Path\n"
+            "run = config.load(['plant=g1', 'method=vrft', 'plots=false', 'tracking.enabled=false', 'data.duration=10'])\n"
+            "job = JobState()\nexecute(run, Path('.'), job)\nassert job.validation is not None\n"
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'control', 'matplotlib'}))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "[]"

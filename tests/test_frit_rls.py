@@ -150,3 +150,58 @@ def test_two_dof_loop_controller_is_the_frozen_tuner():
         loop = closed_loop(plant, method.loop_controller(c, theta), r, 0)
         np.testing.assert_allclose(loop.u, frozen[0], atol=1e-9)
         np.testing.assert_allclose(loop.y, frozen[1], atol=1e-9)
+
+
+# -- the compiled online loop (pipeline.stages.compiled) equals the Python loop -------------------
+COMPILED_CASES = {
+    "1-DOF, compensator, load switching": ({"load_schedule": [[5.0, 12.0]]}, {"compensator_a": 20.0}, False),
+    "1-DOF, noise, encoder, delay, resonance, quantum, stiction, ripple, regressor": (
+        {"load": True, "noise_std": 0.05, "encoder_resolution": 0.01, "input_delay": 3, "resonance_hz": 40,
+         "input_quantum": 0.1, "stiction": 0.2, "stick_speed": 1.0, "speed_ripple": 0.05},
+        {"regressor_a": 15.0, "lam": 0.999}, False),
+    "2-DOF feedforward": ({}, {"compensator_a": 20.0}, True),
+}
+
+
+@pytest.mark.parametrize("case", list(COMPILED_CASES))
+def test_the_compiled_loop_equals_the_python_loop(case, monkeypatch):
+    """u, y and every gain of the compiled kernel equal the Python loop's to the last bit, with every
+    feature of the USM model on; the frozen companion too; DDTUNE_COMPILED=0 switches it off."""
+    pytest.importorskip("numba")
+    from methods.frit_rls import FRITRLS2DOF
+    from pipeline.stages import compiled
+    from pipeline.stages.loop import simulate
+    from plants.usm import UltrasonicMotor
+
+    plant_kw, method_kw, two_dof = COMPILED_CASES[case]
+    ts = 1e-3
+    t = np.arange(12000) * ts
+    r = np.where((t // 2.5) % 2 == 0, 4.5, -4.5)
+    c = pid(ts, form="filtered", tau=0.1)
+    method = (FRITRLS2DOF if two_dof else FRITRLS)({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, **method_kw)
+    plant = UltrasonicMotor(**plant_kw)
+    th0 = np.array([1.0, 1.0, 0.1])
+    runs = {}
+    for value in ("auto", "0"):
+        monkeypatch.setenv(compiled.ENV, value)
+        assert compiled.available() == (value == "auto")
+        online, frozen = method.tuner(c, th0), method.tuner(c, th0, frozen=True)
+        runs[value] = (*simulate(plant, online, r, 7)[:2], np.array(online.history), simulate(plant, frozen, r, 7)[1])
+    for fast, slow in zip(runs["auto"], runs["0"]):
+        np.testing.assert_array_equal(fast, slow)
+    assert np.ptp(runs["0"][1]) > 0.1 and np.ptp(runs["0"][2][:, 0]) > 0  # (the loop moved, the gains adapted)
+
+
+def test_a_tuner_that_has_stepped_is_not_compiled():
+    """The kernel starts from θ₀: a tuner with a history runs in Python (and the USM is the kernel's only plant)."""
+    from pipeline.stages.compiled import simulate_compiled
+    from plants.linear import LinearPlant
+    from plants.usm import UltrasonicMotor
+
+    c = pid(1e-3, form="filtered", tau=0.1)
+    tuner = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}).tuner(c, np.array([1.0, 1.0, 0.1]))
+    tuner.step(1.0, 0.0)
+    assert tuner.kernel_spec() is None
+    assert simulate_compiled(UltrasonicMotor(), tuner, np.ones(10), 0) is None
+    fresh = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}).tuner(c, np.array([1.0, 1.0, 0.1]))
+    assert simulate_compiled(LinearPlant([1.0], [1.0, 1.0], sample_time=1e-3), fresh, np.ones(10), 0) is None

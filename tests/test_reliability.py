@@ -469,9 +469,10 @@ def test_a_port_held_only_in_time_wait_is_free_for_a_restart():
 
 
 @pytest.mark.cli
-def test_a_server_with_authentication_tracks_only_jobs_that_log_in(tmp_path):
+def test_a_server_with_authentication_tracks_only_jobs_that_log_in(tmp_path, run, capsys, monkeypatch):
     """ddtune-server --auth: a request without the printed login is refused (401); a run with it is
-    tracked; without it and tracking.required=true, one line says what to set."""
+    tracked; without it and tracking.required=true, one line says what to set. (The jobs run in this
+    process, with the login in the environment as the printed exports set it.)"""
     import urllib.error
     import urllib.request
 
@@ -494,13 +495,21 @@ def test_a_server_with_authentication_tracks_only_jobs_that_log_in(tmp_path):
         with pytest.raises(urllib.error.HTTPError) as refused:
             urllib.request.urlopen(request, timeout=10)
         assert refused.value.code == 401
-        res = cli("pipeline", *QUICK, "tracking.required=true", cwd=tmp_path, env=env, timeout=120)
-        assert res.returncode == 0, res.stderr[-2000:]
-        res = cli("pipeline", *QUICK, "tracking.required=true", cwd=tmp_path, env={"MLFLOW_TRACKING_URI": uri},
-                  timeout=120)
-        assert res.returncode == 1 and res.stderr.strip().splitlines()[-1] == (
-            f"error: tracking.required: the tracking server {uri} asks for a login: set MLFLOW_TRACKING_USERNAME "
-            "and MLFLOW_TRACKING_PASSWORD (ddtune-server prints both)")
+        for name in ("MLFLOW_TRACKING_USERNAME", "MLFLOW_TRACKING_PASSWORD"):
+            monkeypatch.setenv(name, env[name])
+        doc, _ = run(*QUICK, "tracking.required=true", f"tracking.uri={uri}")
+        assert doc["status"] == "ok" and doc["mlflow_run_id"]
+        from mlflow.tracking import MlflowClient
+
+        assert MlflowClient(uri).get_run(doc["mlflow_run_id"]).info.status == "FINISHED"
+        for name in ("MLFLOW_TRACKING_USERNAME", "MLFLOW_TRACKING_PASSWORD"):
+            monkeypatch.delenv(name)
+        capsys.readouterr()
+        run(*QUICK, "tracking.required=true", f"tracking.uri={uri}", expect_fail=True)
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert last.startswith(f"error: not tracked: the tracking server {uri} asks for a login: set "
+                               "MLFLOW_TRACKING_USERNAME and MLFLOW_TRACKING_PASSWORD (ddtune-server prints both) "
+                               "(the results are in "), last
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(timeout=30)

@@ -120,6 +120,28 @@ def closed_loop_radius(g: DiscreteTF, c: DiscreteTF) -> float:
     return radius if confirmed else spectral_radius(p)
 
 
+def schur_stable(a: np.ndarray) -> bool:
+    """True if every root of a(z⁻¹) = a₀ + a₁z⁻¹ + … + aₙz⁻ⁿ lies strictly inside the unit circle.
+
+    The Schur–Cohn step-down (Levinson) recursion: the reflection coefficients kₘ = aₘ/a₀ of the
+    polynomial and of its step-downs (aᵢ − kₘ aₘ₋ᵢ)/(1 − kₘ²) all have |kₘ| < 1 exactly when it is
+    stable (the Jury test), in O(n²) operations on plain floats: the check a model search runs on
+    every candidate, with no eigenvalues.
+
+    >>> schur_stable(np.array([1.0, -1.5, 0.56])), schur_stable(np.array([1.0, -1.5, 0.5]))
+    (True, False)
+    """
+    c = [float(v) for v in np.trim_zeros(np.asarray(a, dtype=float), "b")]
+    if not all(np.isfinite(c)) or not c or c[0] == 0.0:
+        return False
+    for m in range(len(c) - 1, 0, -1):
+        k = c[m] / c[0]
+        if not abs(k) < 1.0:
+            return False
+        c = [(c[i] - k * c[m - i]) / (1.0 - k * k) for i in range(m)]
+    return True
+
+
 def spectral_radius(p: np.ndarray) -> float:
     """max |z| over the roots of p(z⁻¹) = p₀ + p₁z⁻¹ + … + pₙz⁻ⁿ (ascending powers of z⁻¹).
 

@@ -2,7 +2,7 @@
 
 Config files give transfer functions as ``{num: [...], den: [...]}`` in descending powers of s, or
 with ``ts`` in descending powers of z (python-control's convention). :func:`tf_from_config` turns
-either into a :class:`DiscreteTF`: python-control builds and discretises it (ZOH by default), and the
+either into a :class:`DiscreteTF`: SciPy discretises it (ZOH by default; see :func:`discretise`), and the
 result is stored as polynomials in ascending powers of z⁻¹ (``b``, ``a`` with ``a[0] = 1``), the form
 :func:`scipy.signal.lfilter` filters with, vectorised over the leading axes of the data.
 
@@ -211,9 +211,31 @@ class FilterState:
 
     def reset(self) -> None:
         self.z = [0.0] * (len(self.b) - 1)
-        if not self.z:  # a pure gain: no state to keep
-            b0 = self.b[0]
+        # the orders of the controllers and reference models (0, 1, 2) stepped by closures over
+        # their coefficients and state: a third of the general loop's time, with the same floats
+        b, a, z = self.b, self.a, self.z
+        if len(z) == 0:  # a pure gain: no state to keep
+            b0 = b[0]
             self.step = lambda x: b0 * x  # type: ignore[method-assign]
+        elif len(z) == 1:
+            b0, b1, a1 = b[0], b[1], a[1]
+
+            def first(x: float) -> float:
+                y = b0 * x + z[0]
+                z[0] = b1 * x - a1 * y
+                return y
+
+            self.step = first  # type: ignore[method-assign]
+        elif len(z) == 2:
+            b0, b1, b2, a1, a2 = b[0], b[1], b[2], a[1], a[2]
+
+            def second(x: float) -> float:
+                y = b0 * x + z[0]
+                z[0] = b1 * x - a1 * y + z[1]
+                z[1] = b2 * x - a2 * y
+                return y
+
+            self.step = second  # type: ignore[method-assign]
 
     @property
     def output(self) -> float:
@@ -233,13 +255,37 @@ class FilterState:
 
 
 def discretise(num: np.ndarray, den: np.ndarray, ts: float, method: str = "zoh") -> DiscreteTF:
-    """Discretise the continuous ``num(s)/den(s)`` at ``ts`` with python-control."""
-    import control
+    """Discretise the continuous ``num(s)/den(s)`` at ``ts``.
 
+    :func:`scipy.signal.cont2discrete` samples it (python-control's ``sample_system`` calls the same
+    function, so the coefficients are python-control's to the last bit); the matched pole-zero
+    mapping, which SciPy lacks, is python-control's own."""
     if method not in _DISCRETISATIONS:
         raise ConfigError("discretisation", f"unknown method {method!r}; choose one of {', '.join(_DISCRETISATIONS)}")
-    sysd = control.sample_system(control.tf(num, den), ts, method=method)
-    return DiscreteTF.from_control(sysd)
+    num, den = _trim(np.asarray(num, dtype=float)), _trim(np.asarray(den, dtype=float))
+    if method == "matched":
+        import control
+
+        return DiscreteTF.from_control(control.sample_system(control.tf(num, den), ts, method=method))
+    numd, dend, _ = signal.cont2discrete((num, den), ts, method=method)
+    return DiscreteTF.from_z(numd[0], dend, ts)
+
+
+def realise(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C, D) of ``num/den`` (descending powers of s or z) in controllable canonical form,
+    :func:`scipy.signal.tf2ss` (python-control's realisation without slycot); a pure gain has no
+    state."""
+    num, den = _trim(np.asarray(num, dtype=float)), _trim(np.asarray(den, dtype=float))
+    if den.size == 1:
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[-1] / den[0]]])
+    a, b, c, d = signal.tf2ss(num, den)
+    return a, b, c, d
+
+
+def sample_state_space(abcd: tuple[np.ndarray, ...], ts: float, method: str = "zoh") -> tuple[np.ndarray, ...]:
+    """(A, B, C, D) of a continuous state-space model sampled at ``ts`` (matrix exponential for ZOH)."""
+    a, b, c, d, _ = signal.cont2discrete(tuple(abcd), ts, method=method)
+    return a, b, c, d
 
 
 def tf_from_config(spec: Mapping[str, Any] | DiscreteTF, ts: float, key: str = "",

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from scipy import optimize, signal
 
+from methods.core.analysis import schur_stable
 from methods.core.errors import DataError
 from methods.core.experiment import Experiment
 from methods.core.results import Prediction, TuningResult
@@ -108,12 +109,25 @@ def _start(u: np.ndarray, y: np.ndarray, n: int, d: int, iterations: int = 8) ->
     for _ in range(iterations):
         uf, yf = signal.lfilter([1.0], f, ud), signal.lfilter([1.0], f, y)
         phi = np.column_stack([uf[rows - i] for i in range(n)] + [-yf[rows - i] for i in range(1, n + 1)])
-        theta = np.linalg.lstsq(phi, yf[rows], rcond=None)[0]
+        theta = _least_squares(phi, yf[rows])
         f = np.concatenate([[1.0], theta[n:]])
-        roots = np.roots(f)
-        if roots.size and np.max(np.abs(roots)) >= 1:  # reflect unstable poles inside before filtering
+        if not schur_stable(f):  # reflect unstable poles inside before filtering
+            roots = np.roots(f)
             f = np.real(np.poly(np.where(np.abs(roots) >= 1, 0.999 / np.conj(roots), roots)))
             theta[n:] = f[1:]
+    return theta
+
+
+def _least_squares(phi: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """argmin ‖Φθ − target‖ by the normal equations (a few columns, thousands of rows: a quarter of
+    an SVD's time), by the SVD where ΦᵀΦ is singular or ill-conditioned."""
+    gram = phi.T @ phi
+    try:
+        theta = np.linalg.solve(gram, phi.T @ target)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(phi, target, rcond=None)[0]
+    if not np.all(np.isfinite(theta)) or np.linalg.cond(gram) > 1e12:
+        return np.linalg.lstsq(phi, target, rcond=None)[0]
     return theta
 
 
@@ -176,8 +190,7 @@ def fit_oe(u: np.ndarray, y: np.ndarray, ts: float, key: str = "data") -> OEMode
             th = _start(u[:cut], y[:cut], n, d, iterations)
         except (np.linalg.LinAlgError, ValueError):
             return np.inf, None
-        f = np.concatenate([[1.0], th[n:]])
-        if np.max(np.abs(np.roots(f)), initial=0) >= 1:
+        if not schur_stable(np.concatenate([[1.0], th[n:]])):
             return np.inf, None  # an unstable model of a stable experiment's plant
         e = y[cut:] - _simulate(th, n, d, u)[cut:]
         return float(e @ e) / scale, th

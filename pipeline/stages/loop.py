@@ -16,7 +16,7 @@ import numpy as np
 
 from methods.base import Tuner
 from methods.core.results import LoopController
-from methods.core.transfer import DiscreteTF, FilterState
+from methods.core.transfer import DiscreteTF, FilterState, realise
 from plants.base import Plant
 
 
@@ -79,12 +79,10 @@ def _linear_loop(plant, controller: DiscreteTF, r: np.ndarray, noise: np.ndarray
     x⁺ = A x + B u; outputs y = C x + n and u. Simulated in state space (not through closed-loop
     polynomials, whose coefficients lose the integrator's exact y → r on clustered poles).
     """
-    import control
     from scipy import signal as sig
 
     a, b, c = plant.ss
-    cs = control.ss(controller.to_control())
-    ac, bc, cc, dc = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (cs.A, cs.B, cs.C, cs.D))
+    ac, bc, cc, dc = (np.atleast_2d(np.asarray(m, dtype=float)) for m in realise(controller.num_z, controller.den_z))
     n, m = a.shape[0], ac.shape[0]
     dc = float(dc[0, 0])
     big_a = np.zeros((n + m, n + m))
@@ -126,7 +124,15 @@ def run_loop(plant: Plant, controller: LoopController | DiscreteTF, r: np.ndarra
 
 
 def simulate(plant: Plant, tuner: Tuner, r: np.ndarray, seed: int | None) -> tuple[np.ndarray, np.ndarray, float]:
-    """The loop of ``plant`` and a per-sample controller ``tuner.step(r, y) -> u``: (u, y, wall time)."""
+    """The loop of ``plant`` and a per-sample controller ``tuner.step(r, y) -> u``: (u, y, wall time).
+
+    Where a compiled kernel exists for the pair (the USM under FRIT-RLS, with numba installed:
+    :mod:`pipeline.stages.compiled`) it runs instead, with the same numbers."""
+    from pipeline.stages.compiled import simulate_compiled
+
+    fast = simulate_compiled(plant, tuner, np.asarray(r, dtype=float), seed)
+    if fast is not None:
+        return fast
     plant.reset(seed)
     n = r.size
     u = np.empty(n)

@@ -11,8 +11,14 @@ Figures:
   MLflow store) next to the bare import time of its dependency stack (hydra, numpy, scipy.signal,
   python-control, pandas, matplotlib, the MLflow client and its SQL store); target ≤ 1.5×.
 
+* the CPU of that run against :mod:`pipeline.tools.handwritten`, the same job written by hand as
+  a short script (target ≤ 1.15×), with and without the prediction, and where the run's CPU goes;
+
 * the M-VRFT-D tune stage of Table 1's Case 1 (target ≤ 0.1 s; the paper: 41.8 s in MATLAB) and the
   whole Table-1 sweep with the joblib launcher on 2 workers (target ≤ 30 s).
+
+* the online FRIT-RLS run of the 1-DOF preset, compiled (numba, target ≥ 1000× real time) and in
+  Python (target ≥ 100×), with their SSE (equal);
 
 * the data-based prediction's time beside the run's tune + validate time (target ≤ 20 %), for a
   periodic, a parametric and a virtual-response prediction.
@@ -168,17 +174,90 @@ def vtiger_nine() -> list[tuple[str, str, str]]:
 
 
 def frit_rls_online() -> list[tuple[str, str, str]]:
-    """Wall time of the 80 s, 1 kHz online FRIT-RLS run of the 1-DOF preset (USM, load 28–48 s)."""
+    """Wall time of the 80 s, 1 kHz online FRIT-RLS run of the 1-DOF preset (USM, load 28–48 s),
+    compiled (numba, the ``fast`` extra) and in Python, with the SSE of both."""
+    import os
+
     import numpy as np
 
-    plant = UltrasonicMotor(load_schedule=[[28.0, 48.0]])
-    c = pid(1e-3, form="filtered", tau=0.1)
-    method = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, compensator_a=20.0)
-    _, res = tune_online(method, plant, Square(amplitude=4.5, period=5.0, duration=80.0), c,
-                         np.array([1.0, 1.0, 0.1]), Streams(0))
-    dt = res.metrics["online_time_s"]  # the online loop (the frozen-gains loop beside it is timed apart)
-    return [("FRIT-RLS online, 80 s at 1 kHz (1-DOF, USM)", f"{dt:.2f} s ({80 / dt:.0f}× real time)",
-             "≤ 0.8 s (≥ 100× real time)")]
+    from pipeline.stages.compiled import ENV, available
+
+    rows = []
+    for label, value in (("compiled", "auto"), ("Python", "0")):
+        before = os.environ.get(ENV)
+        os.environ[ENV] = value
+        try:
+            if label == "compiled" and not available():
+                rows.append(("FRIT-RLS online, compiled", "numba is not installed (pip install -e '.[fast]')", ""))
+                continue
+            plant = UltrasonicMotor(load_schedule=[[28.0, 48.0]])
+            c = pid(1e-3, form="filtered", tau=0.1)
+            method = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, compensator_a=20.0)
+            _, res = tune_online(method, plant, Square(amplitude=4.5, period=5.0, duration=80.0), c,
+                                 np.array([1.0, 1.0, 0.1]), Streams(0))
+        finally:
+            if before is None:
+                os.environ.pop(ENV, None)
+            else:
+                os.environ[ENV] = before
+        dt = res.metrics["online_time_s"]  # (the online loop; the frozen-gains loop beside it is timed apart)
+        rows.append((f"FRIT-RLS online, 80 s at 1 kHz (1-DOF, USM), {label}",
+                     f"{dt:.3f} s ({80 / dt:.0f}× real time), SSE {res.metrics['J_online']:.6g}",
+                     "≥ 1000× real time" if label == "compiled" else "≥ 100× real time"))
+    return rows
+
+
+def _cpu(cmd: list[str], cwd: Path) -> float:
+    """CPU seconds (user + system) of a child process."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if res.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {res.stderr.strip().splitlines()[-1:]}")
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def single_run(repeat: int = 5) -> list[tuple[str, str, str]]:
+    """CPU of ``python -m pipeline plant=g1 method=vrft`` against the hand-written script that does
+    the same job (:mod:`pipeline.tools.handwritten`), interleaved, medians of ``repeat``; and where
+    the run's CPU goes (imports, by ``-X importtime``; the stages, from its summary)."""
+    import json
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = Path(tmp)
+        hand = [sys.executable, "-m", "pipeline.tools.handwritten", str(cwd / "hand")]
+        runs = {"default (with the prediction)": [sys.executable, "-m", "pipeline", "plant=g1", "method=vrft"],
+                "validate.predictor=none": [sys.executable, "-m", "pipeline", "plant=g1", "method=vrft",
+                                            "validate.predictor=none"]}
+        _cpu(hand, cwd)
+        _cpu(runs["validate.predictor=none"], cwd)  # (both stores exist before the clock starts)
+        times: dict[str, list[float]] = {"hand": [], **{k: [] for k in runs}}
+        for _ in range(repeat):
+            times["hand"].append(_cpu(hand, cwd))
+            for label, cmd in runs.items():
+                times[label].append(_cpu(cmd, cwd))
+        res = subprocess.run([sys.executable, "-X", "importtime", *runs["default (with the prediction)"][1:]],
+                             cwd=cwd, capture_output=True, text=True)
+        summary = json.loads(sorted(cwd.glob("outputs/runs/*/*/summary.json"))[-1].read_text())
+    imports = sum(int(line.split("|")[1]) for line in res.stderr.splitlines()
+                  if line.startswith("import time:") and line.split("|")[2].startswith(" ") and
+                  not line.split("|")[2].startswith("  ") and line.split("|")[1].strip().isdigit()) / 1e6
+    hand_cpu = statistics.median(times["hand"])
+    rows = [("hand-written script (experiment, VRFT, validation, 3 plots, MLflow run), CPU", f"{hand_cpu:.2f} s", "")]
+    for label in runs:
+        cpu = statistics.median(times[label])
+        rows.append((f"`python -m pipeline plant=g1 method=vrft`, {label}, CPU",
+                     f"{cpu:.2f} s = {cpu / hand_cpu:.2f}× the script", "≤ 1.15×"))
+    m = summary["metrics"]
+    stages = {k: m.get(f"{k}_time_s", 0.0) for k in ("acquire", "tune", "validate", "predict")}
+    rest = statistics.median(times["default (with the prediction)"]) - imports - sum(
+        stages[k] for k in ("acquire", "tune", "validate"))
+    rows.append(("where the default run's CPU goes", f"imports {imports:.2f} s; acquire {stages['acquire']:.3f} s, "
+                 f"tune {stages['tune']:.3f} s, validate {stages['validate'] - stages['predict']:.3f} s + prediction "
+                 f"{stages['predict']:.3f} s; the rest (Hydra, tracking, files, plots) {max(0.0, rest):.2f} s", ""))
+    return rows
 
 
 #: The runs whose prediction cost is measured: (label, overrides).
@@ -262,6 +341,7 @@ def launcher_overhead(jobs: int = 200, workers: int = 2) -> list[tuple[str, str,
 BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("vrft", vrft_scaling, False),
     ("end_to_end", end_to_end, True),
+    ("single_run", single_run, True),
     ("mvrft_d", mvrft_d_case1, False),
     ("table1", table1_sweep, True),
     ("vtiger", vtiger_nine, False),
