@@ -10,3 +10,15 @@
 and the orchestrator :mod:`pipeline.job`. ``python -m pipeline [group=option ...]`` runs one job
 (``-m`` a sweep).
 """
+
+import os as _os
+
+#: The pipeline's linear algebra is on small matrices (a few columns, thousands of rows), where
+#: BLAS threads do not pay: beside the other jobs of a sweep, or on a loaded machine, they spin
+#: against each other (a 2100 × 8 least-squares solve took 0.25 ms on one thread and 0.8–9.6 ms
+#: on two, on a loaded 2-core machine). One thread each, unless the environment says otherwise;
+#: set before NumPy is first imported (``python -m pipeline`` and every job of a sweep), and
+#: inherited by the workers a launcher starts.
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")
+for _name in BLAS_THREADS:
+    _os.environ.setdefault(_name, "1")

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
-import pytest
+for _name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):  # (as pipeline sets them, before
+    os.environ.setdefault(_name, "1")  # NumPy is imported here: the suite's two workers would contend as a sweep's)
 
-from helpers import Runner
+from pathlib import Path  # noqa: E402 - after the BLAS threads are set
+
+import pytest  # noqa: E402 - after the BLAS threads are set
+
+from helpers import Runner  # noqa: E402 - after the BLAS threads are set (helpers imports NumPy)
 
 
 @pytest.fixture(scope="session")

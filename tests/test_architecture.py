@@ -227,3 +227,17 @@ def test_a_run_without_plots_imports_neither_python_control_nor_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_blas_runs_one_thread_unless_the_environment_says_otherwise():
+    """Importing the pipeline before NumPy sets one BLAS thread (small matrices: threads only contend
+    between a sweep's jobs); a value the user set is kept."""
+    import os
+
+    code = "import pipeline, os; print(*(os.environ[k] for k in pipeline.BLAS_THREADS))"
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, env=env)
+    assert out.stdout.split() == ["1", "1", "1"], out.stderr
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         env={**env, "OPENBLAS_NUM_THREADS": "4"})
+    assert out.stdout.split() == ["4", "1", "1"], out.stderr

@@ -119,16 +119,20 @@ def _start(u: np.ndarray, y: np.ndarray, n: int, d: int, iterations: int = 8) ->
 
 
 def _least_squares(phi: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """argmin ‖Φθ − target‖ by the normal equations (a few columns, thousands of rows: a quarter of
-    an SVD's time), by the SVD where ΦᵀΦ is singular or ill-conditioned."""
+    """argmin ‖Φθ − target‖ by the normal equations' Cholesky factor (a few columns, thousands of
+    rows: a quarter of an SVD's time), by the SVD where ΦᵀΦ is not safely positive definite (the
+    factor's diagonal spread, a lower bound of √cond(ΦᵀΦ), beyond 1e5: noise-free data)."""
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
+
     gram = phi.T @ phi
     try:
-        theta = np.linalg.solve(gram, phi.T @ target)
-    except np.linalg.LinAlgError:
+        factor = cho_factor(gram, check_finite=False)
+    except LinAlgError:
         return np.linalg.lstsq(phi, target, rcond=None)[0]
-    if not np.all(np.isfinite(theta)) or np.linalg.cond(gram) > 1e12:
+    diag = np.abs(np.diag(factor[0]))
+    if not diag.min() > 1e-5 * diag.max():
         return np.linalg.lstsq(phi, target, rcond=None)[0]
-    return theta
+    return cho_solve(factor, phi.T @ target, check_finite=False)
 
 
 def _fit(u: np.ndarray, y: np.ndarray, n: int, d: int) -> tuple[np.ndarray, np.ndarray]:
