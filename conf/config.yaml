@@ -14,6 +14,7 @@ defaults:
   - _self_
   - experiment: null      # paper presets (conf/experiment/), e.g. experiment=table1
   - case: null            # the cases of a preset (conf/case/), set by its sweep
+  - override hydra/sweeper: ddtune   # Hydra's basic sweeper, checking one job per shape before a batch
 
 # Feeds every seed (plant noise, broadband data, optimiser) unless a group sets its own.
 seed: 0

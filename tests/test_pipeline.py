@@ -340,3 +340,56 @@ def test_minimal_artifacts_keep_the_summary_and_the_controller(run):
     client = MlflowClient(store_uri(run.store))
     logged = {a.path for a in client.list_artifacts(doc["mlflow_run_id"])}
     assert {"summary.json", "controller.json"} <= logged and "experiment.csv" not in logged
+
+
+# -- the sweeper: one composition per shape of job before a batch (hydra/sweeper=ddtune) -------------
+def test_the_sweeper_checks_one_job_per_shape():
+    """A 100-job seed study over two plants is checked by two compositions (one per plant), an
+    interpolated value and an added key by their own; every job still runs."""
+    from types import SimpleNamespace
+
+    from omegaconf import OmegaConf
+
+    from hydra_plugins.ddtune_launcher.sweeper import ShapeCheckedSweeper, job_shape
+
+    calls = []
+
+    class Loader:
+        def get_group_options(self, key):
+            return ["g1", "g2"] if key == "plant" else []
+
+        def load_sweep_config(self, master_config, sweep_overrides):
+            calls.append(tuple(sweep_overrides))
+
+    sweeper = ShapeCheckedSweeper(max_batch_size=None, params=None)
+    sweeper.hydra_context, sweeper.config = SimpleNamespace(config_loader=Loader()), OmegaConf.create({})
+    batch = [[f"plant={p}", f"seed={s}"] for p in ("g1", "g2") for s in range(50)]
+    sweeper.validate_batch_is_legal([*batch, ["plant=g1", "seed=${oops}"], ["plant=g1", "+x=1"]])
+    assert calls == [("plant=g1", "seed=0"), ("plant=g2", "seed=0"), ("plant=g1", "seed=${oops}"),
+                     ("plant=g1", "+x=1")]
+    assert job_shape(["reference_model@method.reference_model=auto", "seed=1"], lambda k: False) == (
+        "reference_model@method.reference_model=auto", "seed=")
+
+
+def test_the_sweepers_check_still_refuses_a_misspelt_key_before_any_job():
+    """With the real config loader: a shape whose key does not exist fails the check, as Hydra's own."""
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import ConfigCompositionException
+
+    from pipeline.config.context import config_dir
+
+    with initialize_config_dir(version_base="1.3", config_dir=str(config_dir())):
+        master = compose(["plant=g1", "method=vrft"], return_hydra_config=True)
+        # (imported after Hydra's plugin scan, which reloads its basic sweeper's module)
+        from hydra_plugins.ddtune_launcher.sweeper import ShapeCheckedSweeper
+
+        assert master.hydra.sweeper._target_.endswith("ShapeCheckedSweeper")  # (the default sweeper)
+        sweeper = ShapeCheckedSweeper(max_batch_size=None, params=None)
+        from types import SimpleNamespace
+
+        sweeper.hydra_context = SimpleNamespace(config_loader=GlobalHydra.instance().config_loader())
+        sweeper.config = master
+        sweeper.validate_batch_is_legal([["plant=g1", f"seed={s}"] for s in range(3)])
+        with pytest.raises(ConfigCompositionException, match="nosie_std"):
+            sweeper.validate_batch_is_legal([["plant=g1", "seed=0"], ["plant=g1", "plant.nosie_std=0.1"]])
