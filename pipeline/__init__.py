@@ -12,6 +12,7 @@ and the orchestrator :mod:`pipeline.job`. ``python -m pipeline [group=option ...
 """
 
 import os as _os
+import warnings as _warnings
 
 #: The pipeline's linear algebra is on small matrices (a few columns, thousands of rows), where
 #: BLAS threads do not pay: beside the other jobs of a sweep, or on a loaded machine, they spin
@@ -22,3 +23,8 @@ import os as _os
 BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")
 for _name in BLAS_THREADS:
     _os.environ.setdefault(_name, "1")
+
+# conf/hydra/launcher/joblib.yaml, ray.yaml and submitit_local.yaml set the plugins' own configs of
+# those names (their keys are checked against the plugins' schemas): Hydra says so in a deprecation
+# warning, in the launching process and in every worker that composes a job (they import pipeline).
+_warnings.filterwarnings("ignore", message=r"\s*'hydra/launcher/\w+' is validated against ConfigStore schema")

@@ -7,7 +7,6 @@ import contextlib
 import os
 import signal
 import sys
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +17,6 @@ from pipeline.config.context import config_dir
 from pipeline.config.environment import PARENT_ENV, URI_ENV
 from pipeline.job import run_job
 from pipeline.tracking.store import client
-
-# conf/hydra/launcher/ray.yaml and submitit_local.yaml set the plugins' own configs of those names
-# (their keys are checked against the plugins' schemas): Hydra says so in a deprecation warning.
-warnings.filterwarnings("ignore", message=r"\s*'hydra/launcher/\w+' is validated against ConfigStore schema")
 
 
 @hydra.main(version_base="1.3", config_path=str(config_dir()), config_name="config")

@@ -393,3 +393,23 @@ def test_the_sweepers_check_still_refuses_a_misspelt_key_before_any_job():
         sweeper.validate_batch_is_legal([["plant=g1", f"seed={s}"] for s in range(3)])
         with pytest.raises(ConfigCompositionException, match="nosie_std"):
             sweeper.validate_batch_is_legal([["plant=g1", "seed=0"], ["plant=g1", "plant.nosie_std=0.1"]])
+
+
+def test_joblib_sweeps_dispatch_their_jobs_in_batches(monkeypatch):
+    """hydra/launcher=joblib is the pipeline's launcher; batch_size: auto becomes a quarter of a
+    worker's share (1 to 8), a batch size given in the config is kept."""
+    from hydra_plugins.ddtune_launcher import joblib_launcher
+    from hydra_plugins.ddtune_launcher.joblib_launcher import MAX_BATCH, JoblibLauncher, batch_size
+
+    cfg = compose(["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"], return_hydra_config=True)
+    assert cfg.hydra.launcher._target_ == "hydra_plugins.ddtune_launcher.joblib_launcher.JoblibLauncher"
+    assert cfg.hydra.launcher.batch_size == "auto" and cfg.hydra.launcher.n_jobs == 2
+    assert [batch_size(n, 2) for n in (1, 8, 16, 40, 200, 10_000)] == [1, 1, 2, 5, MAX_BATCH, MAX_BATCH]
+    assert batch_size(100, -1) >= 1
+    launched = {}
+    monkeypatch.setattr(joblib_launcher._PluginJoblibLauncher, "launch",
+                        lambda self, jobs, idx: launched.update(self.joblib) or [])
+    JoblibLauncher(n_jobs=2, batch_size="auto").launch([["seed=1"]] * 40, 0)
+    assert launched["batch_size"] == 5
+    JoblibLauncher(n_jobs=2, batch_size=3).launch([["seed=1"]] * 40, 0)
+    assert launched["batch_size"] == 3

@@ -599,3 +599,49 @@ def test_an_empty_run_folder_is_refused_before_hydra_writes_anything(tmp_path):
     res = cli("pipeline", *QUICK, "hydra.run.dir=''", cwd=tmp_path, timeout=120)
     assert res.returncode == 1 and res.stderr.strip().startswith("error: hydra.run.dir: the run's folder would be")
     assert not (tmp_path / ".hydra").exists() and not (tmp_path / "summary.json").exists()
+
+
+def test_a_dataset_race_is_retried_and_a_dataset_that_fails_leaves_the_run_whole(run, monkeypatch, caplog):
+    """Two jobs of a seed study log the same dataset at once: the loser's UNIQUE-constraint error is
+    retried (it then finds the winner's row); a dataset that still fails is a warning, and the run is
+    FINISHED with its artifacts (it was left RUNNING: a flaky kill -9 test showed it)."""
+    from pipeline.tracking import tracker as tracker_module
+
+    real = tracker_module.Tracker.log_dataset
+    raised = []
+
+    def racing(self, *args, **kwargs):
+        original = self.client.log_inputs
+
+        def once(*a, **k):
+            if not raised:
+                raised.append(1)
+                raise RuntimeError("(sqlite3.IntegrityError) UNIQUE constraint failed: datasets.experiment_id, "
+                                   "datasets.name, datasets.digest")
+            return original(*a, **k)
+
+        self.client.log_inputs = once
+        try:
+            return real(self, *args, **kwargs)
+        finally:
+            del self.client.log_inputs
+
+    monkeypatch.setattr(tracker_module.Tracker, "log_dataset", racing)
+    doc, _ = run(*QUICK)
+    mlrun = run.mlflow_run(doc["mlflow_run_id"])
+    assert raised and mlrun.info.status == "FINISHED" and len(mlrun.inputs.dataset_inputs) == 1
+
+    def broken(self, *args, **kwargs):
+        raise RuntimeError("the store refuses datasets")
+
+    monkeypatch.setattr(tracker_module.Tracker, "log_dataset", broken)
+    doc, out = run(*QUICK)
+    mlrun = run.mlflow_run(doc["mlflow_run_id"])
+    assert mlrun.info.status == "FINISHED" and not mlrun.inputs.dataset_inputs
+    assert "the run's dataset was not logged (RuntimeError: the store refuses datasets)" in caplog.text
+    from mlflow.tracking import MlflowClient
+
+    from helpers import store_uri
+
+    names = {a.path for a in MlflowClient(store_uri(run.store)).list_artifacts(doc["mlflow_run_id"])}
+    assert "summary.json" in names

@@ -134,13 +134,14 @@ def simulate(plant: Plant, tuner: Tuner, r: np.ndarray, seed: int | None) -> tup
     if fast is not None:
         return fast
     plant.reset(seed)
-    n = r.size
-    u = np.empty(n)
-    y = np.empty(n)
     step, output, apply = tuner.step, plant.output, plant.apply
+    u: list[float] = []
+    y: list[float] = []
+    keep_u, keep_y = u.append, y.append
     t0 = time.perf_counter()
-    for k in range(n):
+    for rk in np.asarray(r, dtype=float).tolist():  # (plain floats: a NumPy element costs more than the sample)
         yk = output()
-        y[k] = yk
-        u[k] = apply(step(float(r[k]), yk))
-    return u, y, time.perf_counter() - t0
+        keep_y(yk)
+        keep_u(apply(step(rk, yk)))
+    elapsed = time.perf_counter() - t0
+    return np.array(u, dtype=float), np.array(y, dtype=float), elapsed

@@ -39,7 +39,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from methods.core.controllers import pid
@@ -308,8 +308,10 @@ LAUNCHERS = {
 }
 
 
-def launcher_overhead(jobs: int = 200, workers: int = 2) -> list[tuple[str, str, str]]:
-    """Wall time of a VRFT seed study per launcher, against the summed compute of its jobs."""
+def launcher_overhead(jobs: int = 200, workers: int = 2, only: Sequence[str] | None = None
+                      ) -> list[tuple[str, str, str]]:
+    """Wall time of a VRFT seed study per launcher (``only``: these of :data:`LAUNCHERS`), against
+    the summed compute of its jobs."""
     import json
     import os
 
@@ -317,6 +319,8 @@ def launcher_overhead(jobs: int = 200, workers: int = 2) -> list[tuple[str, str,
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     env.pop("MLFLOW_TRACKING_URI", None)
     for name, extra in LAUNCHERS.items():
+        if only and name.split(" ")[0] not in only:
+            continue
         with tempfile.TemporaryDirectory() as tmp:
             cwd = Path(tmp)
             cmd = [sys.executable, "-m", "pipeline", "-m", "plant=g1", "method=vrft", "data.duration=5",
@@ -356,12 +360,14 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="skip the subprocess (end-to-end) figures")
     ap.add_argument("--only", nargs="*", help=f"run only these: {', '.join(b[0] for b in BENCHMARKS)}")
     ap.add_argument("--jobs", type=int, default=200, help="size of the launchers' seed study (default 200)")
+    ap.add_argument("--launchers", nargs="*", help=f"the seed study's launchers (default all: "
+                                                   f"{', '.join(n.split(' ')[0] for n in LAUNCHERS)})")
     args = ap.parse_args(argv)
     print("| figure | value | target |\n|---|---|---|")
     for name, fn, slow in BENCHMARKS:
         if (args.only and name not in args.only) or (args.quick and slow):
             continue
-        for row in (fn(jobs=args.jobs) if name == "launchers" else fn()):
+        for row in (fn(jobs=args.jobs, only=args.launchers) if name == "launchers" else fn()):
             print("| " + " | ".join(row) + " |", flush=True)
     return 0
 

@@ -74,6 +74,11 @@ def log_job(tracker: Tracker, doc: Mapping[str, Any], job: JobState, files: list
                       "mlflow.note.content": names.job_description(doc)})
     experiment = next((p for p in files if p.name == "experiment.csv"), None)
     if experiment is not None and job.raw is not None:
-        tracker.log_dataset(to_frame(job.raw), experiment, doc.get("data"))
-    tracker.log_artifacts(files, out_dir)
-    tracker.finish(ok=error is None, status="KILLED" if doc["status"] == "killed" else None)
+        try:  # (the dataset is a convenience of the UI: without it the run is still whole)
+            tracker.log_dataset(to_frame(job.raw), experiment, doc.get("data"))
+        except Exception as err:  # noqa: BLE001 - any store error; the run's own records go on
+            log.warning("the run's dataset was not logged (%s); its data is the artifact experiment.csv", one_line(err))
+    try:
+        tracker.log_artifacts(files, out_dir)
+    finally:  # (the run's status is set whatever happened before it)
+        tracker.finish(ok=error is None, status="KILLED" if doc["status"] == "killed" else None)

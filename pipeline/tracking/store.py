@@ -14,6 +14,7 @@ import logging
 import os
 import socket
 from contextlib import contextmanager
+from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -64,8 +65,10 @@ def db_path(uri: str) -> Path | None:
     return Path(unquote(uri[len("sqlite:///"):].partition("?")[0]))
 
 
+@lru_cache(maxsize=16)
 def client(uri: str) -> MlflowClient:
-    """An MLflow client of the store or server at ``uri``."""
+    """The MLflow client of the store or server at ``uri``: one per process and URI (a login is read
+    from the environment at each request, so a cached client sees a changed one)."""
     from mlflow.tracking import MlflowClient
 
     return MlflowClient(tracking_uri=uri)

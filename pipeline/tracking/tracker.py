@@ -86,8 +86,11 @@ class Tracker:
             warnings.simplefilter("ignore")
             dataset = mlflow.data.from_pandas(frame, source=str(csv.resolve()), name=f"{name or 'experiment'} data")
             entity = dataset._to_mlflow_entity()
+        # (jobs that share their data, a seed study's, log the same dataset at once: the one whose
+        # insert loses the race finds the winner's row when it tries again)
         _retry(lambda: self.client.log_inputs(self.run_id, [DatasetInput(entity, [InputTag("mlflow.data.context",
-                                                                                            "tuning")])]))
+                                                                                            "tuning")])]),
+               also=("unique constraint failed: datasets",))
 
     def set_tags(self, tags: Mapping[str, Any]) -> None:
         items = [self._tag(k, str(v)[:5000]) for k, v in tags.items()]
@@ -138,12 +141,14 @@ def _chunks(items: list, size: int) -> list[list]:
     return [items[i:i + size] for i in range(0, len(items), size)]
 
 
-def _retry(fn, attempts: int = 5, wait: float = 0.2):
-    """Run ``fn``, retrying on SQLite lock contention between parallel jobs."""
+def _retry(fn, attempts: int = 5, wait: float = 0.2, also: tuple[str, ...] = ()):
+    """Run ``fn``, retrying on SQLite lock contention between parallel jobs (and on the errors
+    whose messages contain one of ``also``, lower case)."""
     for i in range(attempts):
         try:
             return fn()
         except Exception as err:
-            if i == attempts - 1 or "locked" not in str(err).lower():
+            text = str(err).lower()
+            if i == attempts - 1 or not any(s in text for s in ("locked", *also)):
                 raise
             time.sleep(wait * (2 ** i))
