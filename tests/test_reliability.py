@@ -645,3 +645,33 @@ def test_a_dataset_race_is_retried_and_a_dataset_that_fails_leaves_the_run_whole
 
     names = {a.path for a in MlflowClient(store_uri(run.store)).list_artifacts(doc["mlflow_run_id"])}
     assert "summary.json" in names
+
+
+def test_artifacts_are_hard_links_that_mlflow_serves_and_old_symlinks_are_repaired(tmp_path):
+    """Each artifact of the embedded store is the run folder's file under a second name (a hard link),
+    listed and downloaded through MLflow (a symbolic link, before, was refused as "outside the
+    artifact directory"); a store an older version filled with symbolic links
+    gets hard links at the next launch, once."""
+    from mlflow.tracking import MlflowClient
+
+    from helpers import Runner, store_uri
+    from pipeline.tracking.store import REPAIRED
+
+    store = tmp_path / "store"
+    run = Runner(store, tmp_path)
+    doc, out = run(*QUICK)
+    client = MlflowClient(store_uri(store))
+    run_id = doc["mlflow_run_id"]
+    art = Path(client.get_run(run_id).info.artifact_uri.removeprefix("file://"))
+    summary = art / "summary.json"
+    assert not summary.is_symlink() and summary.stat().st_ino == (out / "summary.json").stat().st_ino
+    assert {a.path for a in client.list_artifacts(run_id)} >= {"summary.json", "experiment.csv", "controller.json"}
+    got = client.download_artifacts(run_id, "summary.json", str(tmp_path / "down"))
+    assert json.loads(Path(got).read_text())["params"] == doc["params"]
+    # an older store: its artifacts symbolic links into the run folder
+    summary.unlink()
+    summary.symlink_to(out / "summary.json")
+    (store / "mlartifacts" / REPAIRED).unlink()
+    run(*QUICK)
+    assert not summary.is_symlink() and json.loads(summary.read_text())["params"] == doc["params"]
+    assert (store / "mlartifacts" / REPAIRED).exists()

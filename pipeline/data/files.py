@@ -16,6 +16,8 @@ file, a missing column, text or NaN/inf in a column, columns of different length
 
 from __future__ import annotations
 
+import os
+import shutil
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -111,3 +113,36 @@ def atomic(path: Path) -> Iterator[Path]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def store_once(src: Path, dest: Path) -> None:
+    """``src`` (a file, or a folder's files) at ``dest`` as hard links, or copies where ``dest`` is on
+    another file system; whatever was at ``dest`` (a symbolic link of an older store) is replaced."""
+
+    if dest.is_symlink() or dest.is_file():
+        dest.unlink()
+    if src.is_dir():
+        dest.mkdir(parents=True, exist_ok=True)
+        for f in sorted(src.iterdir()):
+            store_once(f, dest / f.name)
+        return
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(src, dest)
+    except OSError:  # (another file system, or one without hard links)
+        shutil.copy2(src, dest)
+
+
+def repair_links(artifacts: Path) -> int:
+    """Replace the symbolic links an older version left in the embedded store's ``artifacts`` folder
+    by hard links (copies across file systems) of their targets; a link whose target is gone is
+    removed. The number replaced or removed."""
+    count = 0
+    for link in [p for p in artifacts.rglob("*") if p.is_symlink()]:
+        target = Path(os.readlink(link))
+        target = target if target.is_absolute() else (link.parent / target)
+        link.unlink()
+        if target.exists():
+            store_once(target, link)
+        count += 1
+    return count

@@ -10,6 +10,7 @@ starts, because parallel jobs that create a fresh SQLite store at once crash on 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import socket
@@ -21,6 +22,7 @@ from typing import TYPE_CHECKING
 from methods.core.errors import UserError
 from pipeline.config.environment import DOWN_ENV, HTTP_DEFAULTS, URI_ENV
 from pipeline.config.schema import TrackingSettings
+from pipeline.data.files import repair_links
 
 if TYPE_CHECKING:
     from mlflow.tracking import MlflowClient
@@ -174,7 +176,31 @@ def ensure_experiment(uri: str, name: str, artifact_root: str | None) -> str:
         else:
             exp_id = exp.experiment_id
         close_stale_runs(store, exp_id)
+        if db is not None and artifact_root and artifact_root.startswith("file:"):
+            from urllib.parse import unquote, urlparse
+
+            _repair_once(Path(unquote(urlparse(artifact_root).path)))
     return exp_id
+
+
+#: The marker of an embedded store whose artifacts hold no symbolic link (see :func:`_repair_once`).
+REPAIRED = ".ddtune-no-symlinks"
+
+
+def _repair_once(artifacts: Path) -> None:
+    """The first launch into a store that an older version filled with symbolic links replaces them
+    by hard links (MLflow's UI cannot open a link that leaves its artifact folder); a marker file
+    keeps later launches from searching again."""
+    marker = artifacts / REPAIRED
+    if marker.exists():
+        return
+    count = repair_links(artifacts) if artifacts.is_dir() else 0  # (a new store has nothing to repair)
+    if count:
+        log.warning("replaced %d symbolic link(s) in %s by hard links or copies (MLflow's UI cannot open "
+                    "links that leave the store)", count, artifacts)
+    with contextlib.suppress(OSError):
+        artifacts.mkdir(parents=True, exist_ok=True)
+        marker.touch()
 
 
 def process_tags() -> dict[str, str]:

@@ -4,12 +4,12 @@ result (which ``summary.json`` holds first)."""
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from pipeline.data.files import store_once
 from pipeline.tracking.store import client
 
 if TYPE_CHECKING:
@@ -99,8 +99,10 @@ class Tracker:
     def log_artifacts(self, paths: Iterable[Path], folder: Path) -> None:
         """The run folder's files as the run's artifacts, stored once.
 
-        With a local artifact store (the embedded one) the store gets a link to each file in the run
-        folder instead of a copy; a tracking server gets an upload (the run folder keeps its files).
+        With a local artifact store (the embedded one) each file is a hard link to the run folder's
+        (one file with two names; a copy across file systems), never a symbolic link: MLflow refuses
+        to serve a path that resolves outside its artifact folder, and deleting the run folder
+        would empty the run. A tracking server gets an upload (the run folder keeps its files).
         """
         root = self._local_artifact_root()
         for p in paths:
@@ -108,11 +110,7 @@ class Tracker:
                 continue
             rel = p.parent.relative_to(folder).as_posix() if p.parent != folder else None
             if root is not None:
-                dest = root / (rel or "") / p.name
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                if dest.is_symlink() or dest.exists():
-                    dest.unlink()
-                os.symlink(p.resolve(), dest, target_is_directory=p.is_dir())
+                store_once(p, root / (rel or "") / p.name)
             elif p.is_dir():
                 where = p.name if rel is None else f"{rel}/{p.name}"
                 self.client.log_artifacts(self.run_id, str(p), artifact_path=where)
@@ -152,3 +150,4 @@ def _retry(fn, attempts: int = 5, wait: float = 0.2, also: tuple[str, ...] = ())
             if i == attempts - 1 or not any(s in text for s in ("locked", *also)):
                 raise
             time.sleep(wait * (2 ** i))
+
