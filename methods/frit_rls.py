@@ -139,7 +139,7 @@ class OnlineTuner:
         has stepped (the kernel starts from θ₀)."""
         if self.history:
             return None
-        filters = [FilterState(b) for b in self.basis]
+        filters = self._xi_f  # (as reset made them: the coefficients of the basis, padded by FilterState)
         size = max(len(f.b) for f in filters)
         pad = lambda c: np.pad(np.asarray(c, dtype=float), (0, size - len(c)))
         m, om = self._m_u, self._one_minus_m

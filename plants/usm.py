@@ -197,7 +197,6 @@ class UltrasonicMotor(Plant):
         samples drawn now from the plant's stream, as ``output`` would draw it sample by sample."""
         f = lambda v: float(v or 0.0)
         coupling = self._coupling
-        size = 0 if coupling is None else len(coupling.b)
         return {"ts": f(self.sample_time), "input_limit": f(self.input_limit), "input_quantum": f(self.input_quantum),
                 "dz_pos": f(self.dead_zone_pos), "dz_neg": f(self.dead_zone_neg), "load_dz": f(self.load_dead_zone),
                 "speed_gain": f(self.speed_gain), "load_speed_gain": f(self.load_speed_gain),
@@ -208,8 +207,8 @@ class UltrasonicMotor(Plant):
                 "speed_ripple": f(self.speed_ripple), "stiction": f(self.stiction), "stick_speed": f(self.stick_speed),
                 "delay": int(self.input_delay), "load": bool(self.load),
                 "schedule": np.array(self.load_schedule, dtype=float).reshape(-1, 2),
-                "cb": np.array(coupling.b if size else [], dtype=float),
-                "ca": np.array(coupling.a if size else [], dtype=float)}
+                "cb": np.array([] if coupling is None else coupling.b, dtype=float),
+                "ca": np.array([] if coupling is None else coupling.a, dtype=float)}
 
     def loaded(self, t: float) -> bool:
         if self.load_schedule:

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 from scipy import optimize, signal
+from scipy.linalg import LinAlgError, cho_factor, cho_solve, solve_toeplitz
 
 from methods.core.analysis import schur_stable
 from methods.core.errors import DataError
@@ -122,8 +123,6 @@ def _least_squares(phi: np.ndarray, target: np.ndarray) -> np.ndarray:
     """argmin ‖Φθ − target‖ by the normal equations' Cholesky factor (a few columns, thousands of
     rows: a quarter of an SVD's time), by the SVD where ΦᵀΦ is not safely positive definite (the
     factor's diagonal spread, a lower bound of √cond(ΦᵀΦ), beyond 1e5: noise-free data)."""
-    from scipy.linalg import LinAlgError, cho_factor, cho_solve
-
     gram = phi.T @ phi
     try:
         factor = cho_factor(gram, check_finite=False)
@@ -150,8 +149,6 @@ def _fit(u: np.ndarray, y: np.ndarray, n: int, d: int) -> tuple[np.ndarray, np.n
 def _delay_estimate(u: np.ndarray, y: np.ndarray, max_lag: int) -> int:
     """The input delay from an FIR fit (the Wiener–Hopf equations R_uu h = r_uy, Toeplitz): the
     first lag whose coefficient passes a fifth of the largest."""
-    from scipy.linalg import solve_toeplitz
-
     n = u.size
     uc, yc = u - u.mean(), y - y.mean()
     f_u, f_y = np.fft.rfft(uc, 2 * n), np.fft.rfft(yc, 2 * n)

@@ -118,7 +118,6 @@ def atomic(path: Path) -> Iterator[Path]:
 def store_once(src: Path, dest: Path) -> None:
     """``src`` (a file, or a folder's files) at ``dest`` as hard links, or copies where ``dest`` is on
     another file system; whatever was at ``dest`` (a symbolic link of an older store) is replaced."""
-
     if dest.is_symlink() or dest.is_file():
         dest.unlink()
     if src.is_dir():

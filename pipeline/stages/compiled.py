@@ -4,8 +4,8 @@
 (about 10 µs a sample). For the pair that users sweep over many seeds and load scenarios, the USM
 (:class:`plants.usm.UltrasonicMotor`) under FRIT-RLS (:class:`methods.frit_rls.OnlineTuner`, 1-DOF
 and 2-DOF), this module runs the same loop as one numba-compiled function: the same equations in the
-same order on the same floats, so that u, y and the gains equal the Python loop's to rounding (a
-test holds them equal). Each side states its own parameters (``kernel_spec``); the kernel here
+same order on the same floats, so that u, y and the gains equal the Python loop's to the last bit
+(a test holds them equal). Each side states its own parameters (``kernel_spec``); the kernel here
 only composes them, sample by sample:
 
     y(k) = plant output (noise drawn beforehand from the plant's own stream, in the same order)
@@ -49,12 +49,10 @@ def simulate_compiled(plant: Plant, tuner: Tuner, r: np.ndarray, seed: int | Non
         return None
     n = r.size
     plant.reset(seed)
-    p = plant.kernel_spec(n)
+    p = plant.kernel_spec(n)  # (the kernel reads its parameters, never writes them)
     kernel = _kernel()
     r = np.ascontiguousarray(r, dtype=float)
     kernel(r[:1], *p.values(), *t.values())  # (compiled or loaded from the cache before the clock starts)
-    plant.reset(seed)
-    p = plant.kernel_spec(n)
     t0 = time.perf_counter()
     u, y, history = kernel(r, *p.values(), *t.values())
     elapsed = time.perf_counter() - t0

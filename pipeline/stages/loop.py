@@ -130,7 +130,8 @@ def simulate(plant: Plant, tuner: Tuner, r: np.ndarray, seed: int | None) -> tup
     :mod:`pipeline.stages.compiled`) it runs instead, with the same numbers."""
     from pipeline.stages.compiled import simulate_compiled
 
-    fast = simulate_compiled(plant, tuner, np.asarray(r, dtype=float), seed)
+    r = np.asarray(r, dtype=float)
+    fast = simulate_compiled(plant, tuner, r, seed)
     if fast is not None:
         return fast
     plant.reset(seed)
@@ -139,7 +140,7 @@ def simulate(plant: Plant, tuner: Tuner, r: np.ndarray, seed: int | None) -> tup
     y: list[float] = []
     keep_u, keep_y = u.append, y.append
     t0 = time.perf_counter()
-    for rk in np.asarray(r, dtype=float).tolist():  # (plain floats: a NumPy element costs more than the sample)
+    for rk in r.tolist():  # (plain floats: a NumPy element costs more than the sample)
         yk = output()
         keep_y(yk)
         keep_u(apply(step(rk, yk)))

@@ -177,6 +177,7 @@ def frit_rls_online() -> list[tuple[str, str, str]]:
     """Wall time of the 80 s, 1 kHz online FRIT-RLS run of the 1-DOF preset (USM, load 28–48 s),
     compiled (numba, the ``fast`` extra) and in Python, with the SSE of both."""
     import os
+    from unittest import mock
 
     import numpy as np
 
@@ -184,9 +185,7 @@ def frit_rls_online() -> list[tuple[str, str, str]]:
 
     rows = []
     for label, value in (("compiled", "auto"), ("Python", "0")):
-        before = os.environ.get(ENV)
-        os.environ[ENV] = value
-        try:
+        with mock.patch.dict(os.environ, {ENV: value}):  # (the user's own setting back afterwards)
             if label == "compiled" and not available():
                 rows.append(("FRIT-RLS online, compiled", "numba is not installed (pip install -e '.[fast]')", ""))
                 continue
@@ -195,11 +194,6 @@ def frit_rls_online() -> list[tuple[str, str, str]]:
             method = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, compensator_a=20.0)
             _, res = tune_online(method, plant, Square(amplitude=4.5, period=5.0, duration=80.0), c,
                                  np.array([1.0, 1.0, 0.1]), Streams(0))
-        finally:
-            if before is None:
-                os.environ.pop(ENV, None)
-            else:
-                os.environ[ENV] = before
         dt = res.metrics["online_time_s"]  # (the online loop; the frozen-gains loop beside it is timed apart)
         rows.append((f"FRIT-RLS online, 80 s at 1 kHz (1-DOF, USM), {label}",
                      f"{dt:.3f} s ({80 / dt:.0f}× real time), SSE {res.metrics['J_online']:.6g}",

@@ -67,6 +67,18 @@ def db_path(uri: str) -> Path | None:
     return Path(unquote(uri[len("sqlite:///"):].partition("?")[0]))
 
 
+def local_path(uri: str) -> Path | None:
+    """The folder of a ``file:`` URI or a plain absolute path (decoded), or None for a server's."""
+    from urllib.parse import unquote, urlparse
+
+    parsed = urlparse(uri)
+    if parsed.scheme == "file":
+        return Path(unquote(parsed.path))
+    if parsed.scheme == "" and uri.startswith("/"):
+        return Path(uri)
+    return None
+
+
 @lru_cache(maxsize=16)
 def client(uri: str) -> MlflowClient:
     """The MLflow client of the store or server at ``uri``: one per process and URI (a login is read
@@ -176,10 +188,9 @@ def ensure_experiment(uri: str, name: str, artifact_root: str | None) -> str:
         else:
             exp_id = exp.experiment_id
         close_stale_runs(store, exp_id)
-        if db is not None and artifact_root and artifact_root.startswith("file:"):
-            from urllib.parse import unquote, urlparse
-
-            _repair_once(Path(unquote(urlparse(artifact_root).path)))
+        artifacts = local_path(artifact_root) if db is not None and artifact_root else None
+        if artifacts is not None:
+            _repair_once(artifacts)
     return exp_id
 
 

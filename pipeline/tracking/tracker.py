@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pipeline.data.files import store_once
-from pipeline.tracking.store import client
+from pipeline.tracking.store import client, local_path
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -119,15 +119,7 @@ class Tracker:
 
     def _local_artifact_root(self) -> Path | None:
         """The run's artifact folder when the store is on this file system (None for a server)."""
-        from urllib.parse import unquote, urlparse
-
-        uri = self.client.get_run(self.run_id).info.artifact_uri
-        parsed = urlparse(uri)
-        if parsed.scheme == "file":
-            return Path(unquote(parsed.path))
-        if parsed.scheme == "" and uri.startswith("/"):
-            return Path(uri)
-        return None
+        return local_path(self.client.get_run(self.run_id).info.artifact_uri)
 
     def finish(self, ok: bool, status: str | None = None) -> None:
         self.flush()
