@@ -41,6 +41,7 @@ tracking:
   root: null              # embedded store folder; null: <launch folder>/outputs
   experiment: ddtune
   required: false         # true: a job that cannot be tracked (server down, store unusable) exits 1
+  ui_url: null            # the MLflow UI the links open (mlflow ui --port 5001: http://127.0.0.1:5001)
 
 plots: true              # false: no PNG figures (large sweeps)
 artifacts: all           # minimal: summary.json and controller.json only (thousand-job studies)
@@ -48,6 +49,28 @@ strict: false            # true: a completed run whose verdict is not "improved"
 fail_on: []              # verdicts that make a completed run exit 1, e.g. [unstable, suspect]
 
 hydra:
+  help:
+    app_name: ddtune
+    template: |-
+      ddtune: tune a controller (PID or any controller linear in its parameters) from one
+      input/output experiment of a plant, with no model, and record the run (its folder and MLflow).
+
+      python -m pipeline [GROUP=OPTION ...] [KEY=VALUE ...]      one run
+      python -m pipeline -m KEY=A,B [KEY=C,D ...]                 a sweep (one job per combination)
+
+      Examples:
+        python -m pipeline                                        Case 1 of the M-VRFT-D paper (USM, brake on)
+        python -m pipeline plant=g1 method=vrft                   VRFT of a PID on G1 of the V-Tiger paper
+        python -m pipeline plant=tf 'plant.num=[2]' 'plant.den=[10,7,1]' method=frit   your own transfer function
+        python -m pipeline plant=recorded plant.path=examples/g1_step.csv    your own logged experiment (CSV)
+        python -m pipeline -m experiment=table1                   Table 1 of the M-VRFT-D paper (21 jobs)
+
+      Groups (GROUP=OPTION; the options are the YAML files of conf/GROUP):
+      $APP_CONFIG_GROUPS
+      Run keys: seed, plots, artifacts, strict, fail_on, acquire.*, validate.*, tracking.*
+      (-c job prints the composed config; --cfg job --package plant prints one group.)
+      Results: outputs/runs/<date>/<time>/ and outputs/mlflow.db (mlflow ui --backend-store-uri sqlite:///outputs/mlflow.db).
+      Manual: docs/index.md (configuration, methods, outputs, errors, sweeps).
   job:
     name: pipeline
     chdir: false
@@ -55,7 +78,7 @@ hydra:
       override_dirname:
         kv_sep: "="
         item_sep: ","
-        exclude_keys: [tracking.root, tracking.uri, tracking.experiment]
+        exclude_keys: [tracking.root, tracking.uri, tracking.experiment, tracking.ui_url]
   run:
     dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
   sweep:

@@ -32,7 +32,7 @@ from methods.core.errors import one_line
 from pipeline import config
 from pipeline.config.context import JobContext, config_values, default_values, job_context
 from pipeline.config.environment import LAUNCHER_ENV, sweep_size
-from pipeline.config.schema import Settings
+from pipeline.config.schema import Settings, TrackingSettings
 from pipeline.record import artifacts, names
 from pipeline.record.console import job_line, run_summary
 from pipeline.record.links import ui_link
@@ -78,7 +78,7 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
 
     with signals_deferred():  # (a second SIGTERM, e.g. a worker pool's shutdown, waits for the records)
         doc, verdict, untracked = _record(ctx, job, status, error, first, untracked, tracker, settings)
-    return _report(ctx, doc, verdict, doc["status"], doc["error"], untracked, tracker, first.tracking.required,
+    return _report(ctx, doc, verdict, doc["status"], doc["error"], untracked, tracker, first.tracking,
                    settings.failing if settings is not None and not doc["error"] else frozenset())
 
 
@@ -136,9 +136,11 @@ def _summary(ctx: JobContext, job: JobState, status: str, error: str | None, fir
 
 
 def _report(ctx: JobContext, doc: dict[str, Any], verdict: Verdict | None, status: str, error: str | None,
-            untracked: str | None, tracker: Tracker | None, required: bool, failing: frozenset[str]) -> dict[str, Any]:
+            untracked: str | None, tracker: Tracker | None, tracking: TrackingSettings,
+            failing: frozenset[str]) -> dict[str, Any]:
     """The job's last lines and its exit: a sweep's job prints one line and returns; a single run
     prints its summary, or its error and exits 1 (also for a verdict in ``fail_on``)."""
+    required = tracking.required
     if untracked:
         print(f"{'error' if required else 'warning'}: not tracked: {untracked} (the results are in {ctx.out_dir})",
               file=sys.stderr, flush=True)
@@ -146,12 +148,12 @@ def _report(ctx: JobContext, doc: dict[str, Any], verdict: Verdict | None, statu
         print(f"error: {error}", file=sys.stderr)
         raise KeyboardInterrupt
     if ctx.multirun:
-        print(job_line(doc, ctx.label(), ctx.job_num, sweep_size()), flush=True)
+        print(job_line(doc, ctx.out_dir.name, sweep_size()), flush=True)
         return doc
     if error:
         print(f"error: {error}", file=sys.stderr)
         raise SystemExit(1)
-    link = ui_link(tracker.uri, tracker.experiment_id, tracker.run_id) if tracker else ""
+    link = ui_link(tracker.uri, tracker.experiment_id, tracker.run_id, tracking.ui_url) if tracker else ""
     print(run_summary(doc, ctx.out_dir, link), flush=True)
     if verdict is not None and verdict.verdict in failing:
         print(f"error: verdict {verdict.verdict} is in fail_on: {'; '.join(verdict.reasons)}", file=sys.stderr)

@@ -185,6 +185,15 @@ def check_sweep(res: subprocess.CompletedProcess, cwd: Path, uri: str, jobs: int
     assert json.loads(Path(path).read_text())["params"] == local["params"]
     assert (sweep_dir / "summary.md").read_text().count("| ok |") == jobs
     assert res.stdout.count("| ok |") == jobs
+    # the sweep's last lines: the count per verdict, where its table is, and the link to its jobs, best first
+    import re
+
+    counts = re.search(rf"^{jobs} job\(s\): (.*); the table in (.*)/summary.md and summary.csv$", res.stdout, re.M)
+    assert counts and sum(int(n.split()[0]) for n in counts.group(1).split(", ")) == jobs, res.stdout[-2000:]
+    assert (cwd / counts.group(2)).resolve() == sweep_dir.resolve()
+    (link,) = [line for line in res.stdout.splitlines() if line.startswith("MLflow sweep: ")]
+    assert f"searchFilter=tags.mlflow.parentRunId%20%3D%20%27{parent.info.run_id}%27" in link
+    assert "orderByKey=metrics.%60J%60&orderByAsc=true" in link
 
 
 

@@ -183,7 +183,7 @@ def test_readme_worked_example_of_a_new_method(tmp_path, monkeypatch, store):
     module = types.ModuleType("methods.ridge_vrft")
     exec(compile(module_src, "methods/ridge_vrft.py", "exec"), module.__dict__)
     monkeypatch.setitem(sys.modules, "methods.ridge_vrft", module)
-    ns = dict(module.__dict__)
+    ns: dict = {}  # (the usage block alone, as a user runs it: its own imports, the module from its file)
     exec(compile(usage, "README", "exec"), ns)
     plain, small, exp, m = ns["plain"], ns["small"], ns["exp"], ns["m"]
     assert np.linalg.norm(small.theta) < 0.9 * np.linalg.norm(plain.theta)

@@ -91,6 +91,9 @@ CASES = {
     "text tracking switch": (["tracking.enabled=abc"], "tracking.enabled: must be true or false, got 'abc'"),
     "empty experiment name": (["tracking.experiment=''"], "tracking.experiment: must be a non-empty string, got ''"),
     "text tracking.required": (["tracking.required=yes"], "tracking.required: must be true or false, got 'yes'"),
+    "a UI address without a scheme": (["tracking.ui_url=localhost:5001"],
+                                      "tracking.ui_url: must be the UI's address, e.g. http://127.0.0.1:5001, got "
+                                      "'localhost:5001'"),
     "unknown top-level key": (["+colour=red"], "colour: unknown top-level key"),
     # solver settings name their own key
     "text PSO inertia": (["method=vtiger", "optimiser=pso", "optimiser.w=abc"], "optimiser.w: must be a non-negative number, got 'abc'"),

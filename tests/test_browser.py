@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import ROOT, check_sweep, children, cli, parent_of
+from helpers import ROOT, check_sweep, children, cli, parent_of, wait_for
 
 # (one sweep, one page; on the xdist worker of the session's tracking server, which tests/test_cluster.py shares)
 pytestmark = [pytest.mark.cli, pytest.mark.browser, pytest.mark.xdist_group("server")]
@@ -22,8 +22,8 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 if CHROMIUM is None:
     pytest.skip("no system Chromium (apt install chromium)", allow_module_level=True)
 
-SWEEP = ("-m", "plant=g1,g2", "method=vrft,frit", "data.duration=20", "plots=false")
-JOB_NAME = re.compile(r"^(vrft|frit) · (g1|g2)$")
+SWEEP = ("-m", "plant=g1,g2", "method=vrft,frit", "data.duration=20")  # (with figures: the artifacts opened below)
+JOB_NAME = re.compile(r"^(g1|g2) · (vrft|frit)$")
 
 
 def shots() -> Path:
@@ -77,7 +77,7 @@ def test_grouping_by_method_gives_one_group_per_method_with_unique_job_names(ui,
     assert re.findall(r"Group: (\w+)", text) == ["frit", "vrft"] or sorted(re.findall(r"Group: (\w+)", text)) == [
         "frit", "vrft"]
     names = [line.strip() for line in text.splitlines() if JOB_NAME.match(line.strip())]
-    assert sorted(names) == ["frit · g1", "frit · g2", "vrft · g1", "vrft · g2"]  # unique, plant and method in each
+    assert sorted(names) == ["g1 · frit", "g1 · vrft", "g2 · frit", "g2 · vrft"]  # unique, in the sweep's order
 
 
 def test_every_job_shows_its_figures_and_gains_and_the_parent_its_table(ui, page):
@@ -105,3 +105,91 @@ def test_every_job_shows_its_figures_and_gains_and_the_parent_its_table(ui, page
     for row in ("0_method=vrft,plant=g1", "3_method=frit,plant=g2"):  # the sweep's table, rendered
         assert row in text, row
     assert "best_J" in text and "mean_J.vrft" in text
+    for plant in ("g1", "g2"):  # the winner of each plant, named in the parent's description
+        assert re.search(rf"winner of plant={plant}: (vrft|frit) \(J, 1 job each: ", text), plant
+
+
+def _open(page, url: str) -> None:
+    """Load ``url`` afresh (a hash change alone keeps the single-page app's state, an error page too)."""
+    page.goto(url)
+    page.reload()
+
+
+def _artifacts(client, run_id: str, path: str | None = None) -> list[str]:
+    out = []
+    for item in client.list_artifacts(run_id, path):
+        out += _artifacts(client, run_id, item.path) if item.is_dir else [item.path]
+    return out
+
+
+def _fetch(url: str, run_id: str, path: str) -> bytes:
+    """An artifact as the UI fetches it (the tracking server's get-artifact endpoint)."""
+    import urllib.parse
+    import urllib.request
+
+    query = urllib.parse.urlencode({"path": path, "run_uuid": run_id})
+    with urllib.request.urlopen(f"{url}/get-artifact?{query}", timeout=30) as reply:
+        assert reply.status == 200, (path, reply.status)
+        return reply.read()
+
+
+def test_every_artifact_of_a_job_and_of_the_parent_opens(ui, page):
+    """Through the server as the UI reads them: every artifact of a job and of the sweep's parent
+    answers 200, each PNG decodes, each JSON parses; in the browser, a job's figure and the parent's
+    sweep figure render and a summary.json shows its text."""
+    import io
+    import json
+
+    import matplotlib.image
+
+    url, sweep_dir, _ = ui
+    parent = parent_of(url, sweep_dir)
+    client, jobs = children(url, parent.info.run_id)
+    job = jobs[0]
+    exp = parent.info.experiment_id
+    for run_id, expected in ((job.info.run_id, {"summary.json", "controller.json", "experiment.csv"}),
+                             (parent.info.run_id, {"summary.md", "summary.csv", "sweep.json", "sweep.png"})):
+        paths = _artifacts(client, run_id)
+        assert expected <= set(paths) and any(p.endswith(".png") for p in paths), paths
+        for path in paths:
+            body = _fetch(url, run_id, path)
+            if path.endswith(".png"):
+                assert matplotlib.image.imread(io.BytesIO(body), format="png").size > 0, path
+            elif path.endswith(".json"):
+                json.loads(body)
+    figure = next(p for p in _artifacts(client, job.info.run_id) if p.endswith(".png"))
+    for run_id, path in ((job.info.run_id, figure), (parent.info.run_id, "sweep.png")):
+        _open(page, f"{url}/#/experiments/{exp}/runs/{run_id}/artifactPath/{path}")
+        image = page.locator("img[src*='get-artifact'], img[src^='blob:']").first
+        image.wait_for(timeout=60000)
+        assert wait_for(lambda: page.evaluate("img => img.complete && img.naturalWidth > 0", image.element_handle()),
+                        30, 0.2), path
+    page.screenshot(path=str(shots() / "sweep_figure.png"), full_page=True)
+    _open(page, f"{url}/#/experiments/{exp}/runs/{job.info.run_id}/artifactPath/summary.json")
+    try:
+        page.get_by_text("mlflow_run_id").first.wait_for(timeout=60000)  # (a key of summary.json alone)
+    finally:
+        page.screenshot(path=str(shots() / "summary_json.png"), full_page=True)
+
+
+def test_the_printed_experiment_link_opens_its_runs_table(ui, page):
+    """The experiment's link as a run prints it ("compare runs: ...") opens the classic runs table,
+    the sweep's jobs among its rows, not the GenAI traces page (MLflow 3.18's UI keeps its
+    GenAI / model-training switch in the browser: the link carries ``workflowType``; the experiment
+    is also tagged as a model-training one, for the UIs that read its kind)."""
+    from mlflow.tracking import MlflowClient
+
+    from pipeline.record.links import runs_url
+
+    url, sweep_dir, _ = ui
+    parent = parent_of(url, sweep_dir)
+    exp = parent.info.experiment_id
+
+    assert MlflowClient(url).get_experiment(exp).tags["mlflow.experimentKind"] == "custom_model_development"
+    _, jobs = children(url, parent.info.run_id)
+    _open(page, runs_url(url, exp))
+    try:
+        page.get_by_text(jobs[0].info.run_name, exact=True).first.wait_for(timeout=60000)
+    finally:
+        page.screenshot(path=str(shots() / "experiment.png"), full_page=True)
+    assert "Send your first trace" not in page.inner_text("body")

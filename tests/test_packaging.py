@@ -70,6 +70,7 @@ def test_the_wheel_holds_every_module_and_config(wheel):
 
 
 @pytest.mark.cli
+@pytest.mark.slow  # (a venv and a run, 10-15 s; CI installs the project from its files and runs the suite on it)
 def test_the_installed_wheel_runs_from_an_empty_folder(wheel, tmp_path):
     """``pip install`` (not editable) into a new virtual environment (the dependencies from this one's
     site), then ``python -m pipeline plant=g1 method=vrft`` in an empty folder writes its outputs there,

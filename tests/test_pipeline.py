@@ -413,3 +413,35 @@ def test_joblib_sweeps_dispatch_their_jobs_in_batches(monkeypatch):
     assert launched["batch_size"] == 5
     JoblibLauncher(n_jobs=2, batch_size=3).launch([["seed=1"]] * 40, 0)
     assert launched["batch_size"] == 3
+
+
+def test_report_finds_the_latest_sweep_of_its_kind_a_sweep_by_its_folder_and_refuses_an_empty_one(tmp_path, capsys):
+    """``table1 --sweep latest`` is the latest Table-1 sweep although another sweep ran since;
+    ``--sweep <folder>`` finds the jobs of the sweep in that folder; a report with no runs exits 1."""
+    from mlflow.tracking import MlflowClient
+
+    from pipeline.config.schema import TrackingSettings
+    from pipeline.tools.report import main, runs_frame
+    from pipeline.tracking.store import prepare
+
+    uri, exp_id = prepare(TrackingSettings(root=str(tmp_path)), tmp_path)
+    client = MlflowClient(uri)
+    folders = {name: tmp_path / "multirun" / name for name in ("table1", "other")}
+    for name, folder in folders.items():  # the Table-1 sweep first, another after it
+        folder.mkdir(parents=True)
+        parent = client.create_run(exp_id, tags={"sweep.overrides": name, "sweep.dir": str(folder)})
+        choices = {"choice.case": "case1", "choice.method": "vrft"} if name == "table1" else {"choice.method": "vrft"}
+        job = client.create_run(exp_id, tags={"mlflow.parentRunId": parent.info.run_id, "sweep.dir": str(folder),
+                                              **choices})
+        client.log_metric(job.info.run_id, "J", 1.0 if name == "table1" else 2.0)
+        for run_id in (parent.info.run_id, job.info.run_id):
+            client.set_terminated(run_id)
+    assert runs_frame(uri, sweep="latest")["tags.sweep.dir"].tolist() == [str(folders["other"])]
+    assert runs_frame(uri, sweep="latest", kind="table1")["tags.sweep.dir"].tolist() == [str(folders["table1"])]
+    assert runs_frame(uri, sweep=str(folders["table1"]))["metrics.J"].tolist() == [1.0]
+    with pytest.raises(SystemExit, match="no sweep in the store has vtiger jobs"):
+        runs_frame(uri, sweep="latest", kind="vtiger")
+    empty = tmp_path / "multirun" / "empty"
+    empty.mkdir()
+    with pytest.raises(SystemExit, match=f"error: no finished runs in the sweep {empty} to report"):
+        main(["--uri", uri, "--sweep", str(empty)])

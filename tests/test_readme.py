@@ -54,6 +54,28 @@ def documented_commands() -> list[list[str]]:
     return out
 
 
+def output_blocks() -> dict[tuple[str, ...], list[str]]:
+    """The output a document shows right after a ``bash`` block of one project command (a plain
+    ````` block), by command: its lines, ``…`` standing for what differs from run to run (folders,
+    run ids, times) or for lines left out."""
+    out: dict[tuple[str, ...], list[str]] = {}
+    for doc in DOCUMENTS:
+        for cmd, shown in re.findall(r"```bash\n([^`]*?)```\n\n```\n(.*?)```", doc.read_text(), re.S):
+            argvs = [shlex.split(line, comments=True) for line in cmd.strip().splitlines()]
+            argvs = [a for a in argvs if a]
+            if len(argvs) == 1:
+                out[tuple(argvs[0])] = [line for line in shown.splitlines() if line.strip() not in ("", "…")]
+    return out
+
+
+def assert_shown(command: list[str], printed: str) -> None:
+    """Every line the document shows under ``command`` is a line it printed (``…``: anything)."""
+    lines = printed.splitlines()
+    for shown in OUTPUTS.get(tuple(command), []):
+        pattern = re.compile(".*".join(re.escape(part) for part in shown.split("…")))
+        assert any(pattern.fullmatch(line) for line in lines), (" ".join(command), shown)
+
+
 #: Commands whose document states a verdict other than ``improved`` beside them (and why).
 VERDICT_STATED: dict[tuple[str, ...], str] = {}
 #: Every verdict a command's comment names (``# G4: verdict unstable ...``): a sweep's jobs get
@@ -71,19 +93,24 @@ def _overrides(argv: list[str]) -> list[str]:
 
 
 COMMANDS = documented_commands()
-SINGLE = [c for c in COMMANDS if _is_run(c) and "-m" not in _overrides(c)]
+OUTPUTS = output_blocks()
+#: ``python -m pipeline --help`` runs in :func:`test_help_is_the_projects_and_its_examples_compose`.
+HELP = [c for c in COMMANDS if _is_run(c) and "--help" in c]
+SINGLE = [c for c in COMMANDS if _is_run(c) and "-m" not in _overrides(c) and c not in HELP]
 SWEEPS = [c for c in COMMANDS if _is_run(c) and "-m" in _overrides(c)]
 
 
 def test_the_documents_show_commands_of_every_kind():
     assert len(SINGLE) >= 12 and len(SWEEPS) >= 8
+    assert {k for k in OUTPUTS if list(k) in SINGLE} and {k for k in OUTPUTS if list(k) in SWEEPS}
     assert any(c[0] == "ddtune-report" for c in COMMANDS) and any(c[0] == "ddtune-bench" for c in COMMANDS)
     assert any(c[0] == "ddtune-prediction-study" for c in COMMANDS)
 
 
 @pytest.mark.parametrize("command", SINGLE, ids=lambda c: " ".join(_overrides(c))[:70] or "main job")
-def test_documented_single_run(store, tmp_path, command):
-    """Each single run completes with status ok (exit 0), or exits 1 where the document says it does."""
+def test_documented_single_run(store, tmp_path, command, capsys):
+    """Each single run completes with status ok (exit 0), or exits 1 where the document says it does,
+    and prints what the document shows under it."""
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     run = Runner(store, tmp_path, pin=False)
     overrides = _overrides(command)
@@ -91,10 +118,12 @@ def test_documented_single_run(store, tmp_path, command):
         doc, _ = run(*overrides, expect_fail=True)
         assert doc["status"] == "ok" and doc["verdict"] in overrides[-1]
         return
+    capsys.readouterr()
     doc, _ = run(*overrides)
     assert doc["status"] == "ok", doc["error"]
     # a verdict other than improved is stated beside the command, with its reason
     assert doc["verdict"] == VERDICT_STATED.get(tuple(command), "improved"), doc["reasons"]
+    assert_shown(command, capsys.readouterr().out)
 
 
 @pytest.mark.parametrize("command", SWEEPS, ids=lambda c: " ".join(_overrides(c))[:70])
@@ -125,6 +154,7 @@ def test_documented_sweeps_and_side_commands_run_as_written(tmp_path):
         before = set((tmp_path / "outputs").glob("multirun/*/*/summary.csv"))
         res = subprocess.run(as_typed(command), cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
         assert res.returncode == 0, (" ".join(command), res.stderr[-2000:])
+        assert_shown(command, res.stdout)
         if command in SWEEPS:  # (a verdict other than improved is stated beside the sweep, with its reason)
             table = sorted(set((tmp_path / "outputs").glob("multirun/*/*/summary.csv")) - before)
             assert table, " ".join(command)
@@ -132,3 +162,23 @@ def test_documented_sweeps_and_side_commands_run_as_written(tmp_path):
             assert got <= SWEEP_VERDICTS[tuple(command)], (" ".join(command), got)
         if command[0] == "ddtune-report":
             assert ("workflowType=machine_learning" if "--ui" in command else "|") in res.stdout, " ".join(command)
+
+
+@pytest.mark.cli
+def test_help_is_the_projects_and_its_examples_compose(tmp_path):
+    """``python -m pipeline --help`` (as the README shows it): what the tool does, every group with
+    its options, and five examples, each of which composes."""
+    from helpers import cli
+
+    assert HELP == [["python", "-m", "pipeline", "--help"]]
+    res = cli("pipeline", "--help", cwd=tmp_path)
+    assert res.returncode == 0 and res.stdout.startswith("ddtune: tune a controller"), res.stdout[:500]
+    for group in ("plant", "method", "data", "controller", "optimiser", "experiment", "case"):
+        options = sorted(p.stem for p in (ROOT / "conf" / group).glob("*.yaml"))
+        assert f"\n{group}: {', '.join(options)}\n" in res.stdout, group
+    examples = [line.strip() for line in res.stdout.split("Examples:\n")[1].split("\n\n")[0].splitlines()]
+    assert len(examples) == 5
+    for line in examples:
+        argv = shlex.split(re.split(r"\s{3,}", line)[0])
+        assert argv[:3] == ["python", "-m", "pipeline"], line
+        compose([a for a in argv[3:] if a != "-m"])  # (a sweep's first job: each of its values composes)

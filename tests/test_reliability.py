@@ -42,7 +42,7 @@ def tables(db: Path) -> set[str]:
 
 # -- the store: created once, under a lock ---------------------------------------------------------------
 @pytest.mark.cli
-@pytest.mark.parametrize("n", [2, pytest.param(4, marks=pytest.mark.slow)])  # (4 at once: the slow suite)
+@pytest.mark.parametrize("n", [2, pytest.param(4, marks=pytest.mark.slow), pytest.param(8, marks=pytest.mark.slow)])
 def test_simultaneous_launches_into_a_new_store_are_all_tracked(tmp_path, n):
     procs = [launch(*QUICK, f"seed={i}", f"hydra.run.dir=run{i}", cwd=tmp_path) for i in range(n)]
     outs = [p.communicate(timeout=300) for p in procs]
@@ -71,6 +71,35 @@ def test_a_half_created_store_is_created_again_and_one_with_runs_refused(tmp_pat
     with pytest.raises(TrackingError, match="left half-migrated .* holds 1 runs: back it up, then run `mlflow db "
                                             "upgrade"):
         ensure_experiment(f"sqlite:///{db}", "ddtune", None)
+
+
+def test_a_new_store_is_a_copy_of_the_kept_empty_one_and_a_damaged_copy_is_made_again(tmp_path, monkeypatch):
+    import mlflow.store.db.utils as db_utils
+    from mlflow.tracking import MlflowClient
+
+    from pipeline.tracking.store import ensure_experiment, sqlite_uri, template_path
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    template = template_path()
+    assert template.parent == tmp_path / "cache" / "ddtune" and not template.exists()
+    ensure_experiment(sqlite_uri(tmp_path / "a" / "mlflow.db"), "ddtune", (tmp_path / "a" / "art").as_uri())
+    with sqlite3.connect(template) as con:  # the schema, no experiment (MLflow makes Default in each copy)
+        assert con.execute("select count(*) from experiments").fetchone() == (0,)
+    migrated = []
+    monkeypatch.setattr(db_utils, "_initialize_tables", lambda engine: migrated.append(engine))
+    uri = sqlite_uri(tmp_path / "b" / "mlflow.db")
+    exp_id = ensure_experiment(uri, "ddtune", (tmp_path / "b" / "art").as_uri())
+    assert not migrated  # a copy, not a migration
+    exps = {e.name: e for e in MlflowClient(uri).search_experiments()}
+    assert exps["ddtune"].experiment_id == exp_id and exps["ddtune"].artifact_location == (
+        tmp_path / "b" / "art" / "ddtune").as_uri()
+    assert set(exps) == {"Default", "ddtune"}
+    template.write_bytes(b"not a store")  # damaged: left out, and made again from the next new store
+    monkeypatch.undo()
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    ensure_experiment(sqlite_uri(tmp_path / "c" / "mlflow.db"), "ddtune", None)
+    assert "ddtune" in {e.name for e in MlflowClient(sqlite_uri(tmp_path / "c" / "mlflow.db")).search_experiments()}
+    assert "experiments" in tables(template)
 
 
 def test_report_on_a_broken_store_is_one_line(tmp_path, capsys):
@@ -150,10 +179,15 @@ def test_a_sweep_with_the_server_down_runs_untracked_after_one_check(tmp_path):
     assert res.stderr.count("warning: not tracked: the tracking server") >= 1
     docs = [json.loads(p.read_text()) for p in tmp_path.glob("outputs/multirun/*/*/*/summary.json")]
     assert len(docs) == 3 and all(d["status"] == "ok" and d["mlflow_run_id"] is None for d in docs)
-    res = cli("pipeline", *QUICK, "tracking.required=true", cwd=tmp_path,
-              env={"MLFLOW_TRACKING_URI": f"http://127.0.0.1:{port}"})
-    assert res.returncode == 1 and res.stderr.strip().splitlines()[-1].startswith("error: tracking.required: the "
-                                                                                  "tracking server")
+    # (tracking.required=true with the server down: exit 1 before the job, in this process)
+    from helpers import compose
+    from pipeline.config.context import launch_spec
+    from pipeline.tracking.callbacks import PipelineCallback
+
+    cfg = compose([*QUICK, "tracking.required=true", f"tracking.uri=http://127.0.0.1:{port}"], return_hydra_config=True)
+    with pytest.raises(SystemExit) as exc:
+        PipelineCallback()._setup(launch_spec(cfg))
+    assert exc.value.code == 1
 
 
 @pytest.mark.cli
@@ -220,17 +254,20 @@ def test_an_interrupted_run_is_killed_not_running(tmp_path, sig):
     assert run.info.status == "KILLED" and run.data.params["method"] == "vtiger"
 
 
-@pytest.mark.cli
 def test_a_run_killed_hard_is_closed_at_the_next_launch_and_left_out_of_reports(tmp_path, monkeypatch, capsys, caplog):
-    """kill -9 of a job as a user's process; the next job (here in this process, the same code a launch
-    runs) closes its run as KILLED and the reports leave it out."""
-    from helpers import Runner
+    """A run left RUNNING by a process of this host that is gone (``kill -9``: its run is opened as
+    every job opens it, with the process tags, and the process no longer exists): the next job
+    closes it as KILLED and the reports leave it out."""
+    from helpers import Runner, store_uri
     from pipeline.tools.report import main
+    from pipeline.tracking.store import client, ensure_experiment, process_tags
 
-    proc = launch(*LONG, "hydra.run.dir=job", cwd=tmp_path)
-    assert wait_for(lambda: _started(tmp_path / "job"), timeout=120)
-    proc.kill()
-    proc.communicate(timeout=30)
+    uri = store_uri(tmp_path / "outputs")
+    exp = ensure_experiment(uri, "ddtune", (tmp_path / "outputs" / "mlartifacts").as_uri())
+    gone = subprocess.Popen(["true"])
+    gone.wait()  # (a pid of this host whose process has ended)
+    tags = {**process_tags(), "ddtune.pid": str(gone.pid), "method": "vtiger"}
+    client(uri).create_run(exp, tags=tags, run_name="vtiger · g1")
     db = tmp_path / "outputs" / "mlflow.db"
     assert [s for s, _ in runs(db)] == ["RUNNING"]
     doc, _ = Runner(tmp_path / "outputs", tmp_path)(*QUICK)
@@ -257,7 +294,34 @@ def test_an_interrupted_sweep_marks_its_parent_and_running_job_killed(tmp_path):
     assert [d["status"] for d in docs] == ["killed"]
 
 
+def test_a_job_stops_when_its_launcher_is_gone(monkeypatch):
+    """The watch each worker's job keeps on the sweep's launching process: SIGTERM to the job (which
+    records it as killed) once that process is gone, and nothing while it lives."""
+    from pipeline import job
+
+    sent = []
+    real_kill = os.kill
+    me = os.getpid()  # (os.kill is the module's: the signals to this process are recorded, the others sent)
+    monkeypatch.setattr(job.os, "kill", lambda pid, sig: sent.append((pid, sig)) if pid == me and sig else
+                        real_kill(pid, sig))
+    alive = subprocess.Popen(["sleep", "30"])
+    try:
+        stop = threading.Event()
+        watch = threading.Thread(target=job._watch_launcher, args=(alive.pid, stop, 0.05))
+        watch.start()
+        time.sleep(0.3)
+        stop.set()
+        watch.join(5)
+        assert not sent and not watch.is_alive()
+    finally:
+        alive.kill()
+        alive.wait()
+    job._watch_launcher(alive.pid, threading.Event(), 0.05)  # (returns once it has signalled)
+    assert sent == [(os.getpid(), signal.SIGTERM)]
+
+
 @pytest.mark.cli
+@pytest.mark.slow  # (joblib's workers started and killed: 15-30 s; the watch itself is tested above)
 def test_workers_stop_their_jobs_when_the_launcher_is_killed_hard(tmp_path):
     """``kill -9`` of a joblib sweep's launcher: its loky workers would run their jobs on for
     minutes, RUNNING; each job watches the launching process and stops as KILLED within seconds."""
@@ -469,6 +533,7 @@ def test_a_port_held_only_in_time_wait_is_free_for_a_restart():
 
 
 @pytest.mark.cli
+@pytest.mark.slow  # (a second server, 15-25 s; the flags, config and password it gets are tested above)
 def test_a_server_with_authentication_tracks_only_jobs_that_log_in(tmp_path, run, capsys, monkeypatch):
     """ddtune-server --auth: a request without the printed login is refused (401); a run with it is
     tracked; without it and tracking.required=true, one line says what to set. (The jobs run in this

@@ -102,3 +102,18 @@ def test_the_virtual_steady_state_is_the_loops_dc_gain():
     steady = loop.steady(np.vstack([pd_gains, pid_gains]))
     assert steady[0] == pytest.approx(closed_loop_dc_gain(plant.linear_model(), ctl.tf(pd_gains)), rel=1e-6)
     assert steady[1] == 1.0
+
+
+def test_an_overshoot_of_rounding_size_is_zero_and_a_real_one_is_kept():
+    """A response that meets its steady state to the last bits has no overshoot (not 3.5e-11 %);
+    one of 1e-4 % is a figure."""
+    from methods.core.step import step_figures
+
+    t = np.arange(400) * 0.01
+    smooth = 1 - np.exp(-t)
+    smooth[-1] = 1 + 3.5e-13
+    bump = smooth.copy()
+    bump[200] = 1 + 1e-6
+    figs = step_figures(t, np.vstack([smooth, bump]), final=1.0)
+    assert figs["overshoot_pct"][0] == 0.0 and figs["undershoot_pct"][0] == 0.0
+    assert figs["overshoot_pct"][1] == pytest.approx(1e-4, rel=1e-6)

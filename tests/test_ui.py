@@ -16,9 +16,9 @@ def test_table1_job_names_are_unique_and_name_case_and_method():
     cases, methods = [f"case{i}" for i in range(1, 8)], ["vrft", "mvrft", "mvrft_d"]
     names = [ui.run_name({"method": m, "plant": "usm_load", "data": "sinusoid", "case": c}, {"case": c, "method": m})
              for c, m in itertools.product(cases, methods)]
-    assert len(set(names)) == 21
-    assert names[0] == "vrft · usm_load · case1"
-    assert all(c in n and m in n.split(" · ")[0] for n, (c, m) in zip(names, itertools.product(cases, methods)))
+    assert len({n[:20] for n in names}) == 21  # (unique where the runs table cuts them)
+    assert names[0] == "case1 · vrft · usm_load"
+    assert all(n.split(" · ")[:2] == [c, m] for n, (c, m) in zip(names, itertools.product(cases, methods)))
     # the default run is not named like a Table-1 job
     assert ui.run_name({"method": "mvrft_d", "plant": "usm_load", "data": "sinusoid"}) == "mvrft_d · usm_load · sinusoid"
     assert ui.sweep_name({"case": cases, "method": methods}, 21, "table1") == "table1: case × method, 21 jobs"
@@ -26,7 +26,23 @@ def test_table1_job_names_are_unique_and_name_case_and_method():
 
 def test_swept_values_are_named_with_their_key():
     swept = {"plant": "g2", "seed": "3", "plant.noise_std": "0.01"}
-    assert ui.run_name({"method": "vrft", "plant": "g2"}, swept) == "vrft · g2 · seed 3 · noise_std 0.01"
+    assert ui.run_name({"method": "vrft", "plant": "g2"}, swept) == "g2 · seed 3 · noise_std 0.01 · vrft"
+
+
+def test_every_param_of_a_table1_job_filters_without_quoting(run):
+    """``params.<name> = '…'`` parses in MLflow's filter syntax for every param a job logs (``case`` is
+    a keyword there: the case is logged as ``case_id``), and finds the run."""
+    from mlflow.utils.search_utils import SearchUtils
+
+    doc, _ = run("experiment=table1", "plant=usm_load", "case=case2", "method=vrft")
+    client = MlflowClient(store_uri(run.store))
+    params = client.get_run(doc["mlflow_run_id"]).data.params
+    assert params["case_id"] == "case2" and "case" not in params
+    for name, value in params.items():
+        SearchUtils.parse_search_filter(f"params.{name} = {value!r}")
+    exp = client.get_run(doc["mlflow_run_id"]).info.experiment_id
+    found = client.search_runs([exp], "params.case_id = 'case2' and params.method = 'vrft'")
+    assert doc["mlflow_run_id"] in {r.info.run_id for r in found}
 
 
 def test_short_params_leave_out_targets_nones_tracking_and_defaults():
@@ -78,3 +94,58 @@ def test_vtiger_runs_have_a_tracking_error_and_their_own_criterion(run):
     mr = client.get_run(doc["mlflow_run_id"])
     assert mr.data.metrics["J_track"] > 0 and "J_criterion" in mr.data.metrics
     assert mr.data.tags["criterion"].startswith("virtual settling time")
+
+
+def _job(num, overrides, method, j, verdict="improved", j0=100.0, status="ok"):
+    from pipeline.tracking.sweep import JobOutcome
+
+    metrics = {} if j is None else {"J": j, "J0": j0, "J_track": 10 * j, "J0_track": 10 * j0}
+    return JobOutcome(f"{num}_" + ",".join(sorted(overrides)), overrides,
+                      {"status": status, "verdict": verdict, "method": method, "metrics": metrics})
+
+
+def test_the_winner_of_each_case_is_the_method_with_the_lowest_mean_j_over_seeds():
+    from pipeline.tracking.sweep import best_job, rank_metric, verdict_counts, winners
+
+    jobs = [_job(0, ["case=case1", "method=vrft", "seed=0"], "vrft", 3.0),
+            _job(1, ["case=case1", "method=vrft", "seed=1"], "vrft", 1.0),  # mean 2.0
+            _job(2, ["case=case1", "method=mvrft_d", "seed=0"], "mvrft_d", 1.5),
+            _job(3, ["case=case1", "method=mvrft_d", "seed=1"], "mvrft_d", 2.9),  # mean 2.2: the best job is vrft's
+            _job(4, ["case=case2", "method=vrft", "seed=0"], "vrft", 0.01, verdict="unstable"),  # never wins
+            _job(5, ["case=case2", "method=mvrft_d", "seed=0"], "mvrft_d", 5.0),
+            _job(6, ["case=case2", "method=mvrft", "seed=0"], "mvrft", None, status="failed")]
+    assert rank_metric(jobs) == "J"
+    found = winners(jobs, ["case", "method", "seed"], "J")
+    assert [(w.group, w.label) for w in found] == [("case=case1", "vrft"), ("case=case2", "mvrft_d")]
+    assert found[0].value == pytest.approx(2.0) and found[0].job.name.startswith("1_")
+    assert list(found[0].scores) == ["vrft", "mvrft_d"] and found[0].initial == pytest.approx(100.0)
+    assert best_job(jobs, "J").name.startswith("1_")  # (the unstable job's J 0.01 is not a result)
+    assert verdict_counts(jobs) == {"improved": 5, "unstable": 1, "failed": 1}
+
+
+def test_a_sweep_without_a_reference_model_is_ranked_on_the_tracking_error():
+    from pipeline.tracking.sweep import rank_metric, winners
+
+    jobs = [_job(0, ["plant=g1"], "vtiger", 2.0), _job(1, ["plant=g2"], "vtiger", 1.0)]
+    for job in jobs:
+        del job.doc["metrics"]["J"]
+    assert rank_metric(jobs) == "J_track"
+    found = winners(jobs, ["plant"], "J_track")
+    assert [(w.group, w.label, w.value, w.initial) for w in found] == [("plant=g1", "vtiger", 20.0, 1000.0),
+                                                                       ("plant=g2", "vtiger", 10.0, 1000.0)]
+    assert rank_metric([_job(0, [], "vrft", None, status="failed")]) is None
+
+
+def test_the_links_open_the_ui_the_user_runs(run, capsys):
+    """``tracking.ui_url``: the printed run page and ``mlflow ui`` command use its port; a server's
+    own address otherwise; the runs view filtered and sorted lowest first."""
+    from pipeline.record.links import runs_url, ui_link
+
+    doc, _ = run("data.duration=10", "tracking.ui_url=http://127.0.0.1:5001")
+    out = capsys.readouterr().out
+    exp = MlflowClient(store_uri(run.store)).get_run(doc["mlflow_run_id"]).info.experiment_id
+    assert f"--port 5001  then  http://127.0.0.1:5001/#/experiments/{exp}/runs/{doc['mlflow_run_id']}" in out
+    assert ui_link("http://server:5000", "1", "abc").startswith("http://server:5000/#/experiments/1/runs/abc\n")
+    assert runs_url("sqlite:///x.db", "1", "tags.a = 'b'", order_by="J") == (
+        "http://127.0.0.1:5000/#/experiments/1/runs?workflowType=machine_learning&searchFilter=tags.a%20%3D%20%27b%27"
+        "&orderByKey=metrics.%60J%60&orderByAsc=true")

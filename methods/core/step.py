@@ -24,6 +24,9 @@ import numpy as np
 
 __all__ = ["period_of", "steady_state_problems", "step_figures", "step_index", "step_info", "step_segment"]
 
+#: An overshoot or undershoot below this (%) is the arithmetic's rounding, not the loop's: 0.
+RESOLUTION_PCT = 1e-6
+
 
 def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold: float = 0.02,
                  tail: int | None = None, rise: bool = True, final: float | np.ndarray | None = None
@@ -40,7 +43,8 @@ def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold:
     never reaches 90 % of the steady state has an infinite rise time. ``final=None`` takes the mean
     of the last ``tail`` samples (default 2 %, at least 3): only where the steady state cannot be
     known (a nonlinear plant without integral action), and said so by the caller. ``rise=False``
-    skips the rise time (NaN), which an optimiser does not need.
+    skips the rise time (NaN), which an optimiser does not need. An overshoot or undershoot below
+    ``RESOLUTION_PCT`` (a response that meets its steady state to the last bits) is 0.
     """
     y = np.atleast_2d(y)
     if baseline:
@@ -54,6 +58,8 @@ def step_figures(t: np.ndarray, y: np.ndarray, baseline: float = 0.0, threshold:
         size = np.abs(levels)
         overshoot = np.where(peak > size, 100 * (peak - size) / size, 0.0)
         undershoot = np.where(trough < 0, -100 * trough / size, 0.0)
+        overshoot[overshoot < RESOLUTION_PCT] = 0.0
+        undershoot[undershoot < RESOLUTION_PCT] = 0.0
         dev = np.divide(y, levels[:, None])
         dev -= 1
         outside = np.abs(dev, out=dev) >= threshold

@@ -99,6 +99,7 @@ class TrackingSettings:
     root: str | None = None
     experiment: str = "ddtune"
     required: bool = False
+    ui_url: str | None = None
 
 
 @dataclass(frozen=True)
@@ -163,7 +164,15 @@ def tracking_settings(cfg: Mapping[str, Any]) -> TrackingSettings:
     return TrackingSettings(enabled=checks.boolean(node.get("enabled", True), "tracking.enabled"),
                             uri=checks.optional(checks.text, node.get("uri"), "tracking.uri"), root=root,
                             experiment=checks.text(node.get("experiment", "ddtune"), "tracking.experiment"),
-                            required=checks.boolean(node.get("required", False), "tracking.required"))
+                            required=checks.boolean(node.get("required", False), "tracking.required"),
+                            ui_url=_ui_url(node.get("ui_url")))
+
+
+def _ui_url(value: Any) -> str | None:
+    url = checks.optional(checks.text, value, "tracking.ui_url")
+    if url is not None and not url.startswith(("http://", "https://")):
+        raise ConfigError("tracking.ui_url", f"must be the UI's address, e.g. http://127.0.0.1:5001, got {url!r}")
+    return url
 
 
 def lenient_tracking(cfg: Mapping[str, Any]) -> TrackingSettings:
@@ -176,7 +185,7 @@ def lenient_tracking(cfg: Mapping[str, Any]) -> TrackingSettings:
             return tracking_settings(cfg)
         except ConfigError:
             pass
-    good = {k: v for k, v in node.items() if k in ("uri", "root", "experiment") and isinstance(v, str)
+    good = {k: v for k, v in node.items() if k in ("uri", "root", "experiment", "ui_url") and isinstance(v, str)
             and v.strip() and "${" not in v and not (k == "root" and Path(v).is_file())}
     return TrackingSettings(required=node.get("required") is True, **good)
 

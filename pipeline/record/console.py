@@ -78,9 +78,10 @@ def run_summary(doc: Mapping[str, Any], out_dir: Path, link: str) -> str:
     return "\n".join(lines)
 
 
-def job_line(doc: Mapping[str, Any], label: str, num: int, total: int | None) -> str:
-    """The one line a sweep's job prints when it finishes."""
-    where = f"job {num + 1}" + (f"/{total}" if total else "") + (f" {label}" if label else "")
+def job_line(doc: Mapping[str, Any], folder: str, total: int | None) -> str:
+    """The one line a sweep's job prints when it finishes, named by its folder (``3_method=frit,plant=g2``:
+    the number the sweep's folders and tables give it, from 0)."""
+    where = f"job {folder}" + (f" (of {total})" if total else "")
     if doc.get("status") != "ok":
         return f"{where}: failed: {doc.get('error')}"
     head = headline(doc.get("metrics") or {})

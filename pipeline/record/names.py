@@ -8,7 +8,7 @@ import getpass
 import math
 import os
 import subprocess
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,15 @@ CHOICE_PARAMS = ("method", "plant", "data", "controller", "optimiser", "case", "
 #: Significant digits of logged metrics: enough for every figure the papers print, short in a table.
 DIGITS = 6
 SEP = " · "
+#: Param names MLflow's filter syntax reads as a keyword (``params.case = 'case3'`` is a request
+#: error), logged under a name that filters without quoting.
+PARAM_NAMES = {"case": "case_id"}
+
+
+def param_name(key: str) -> str:
+    """The logged name of the config key ``key`` (its first part renamed where MLflow's filter would fail)."""
+    head, dot, rest = key.partition(".")
+    return PARAM_NAMES.get(head, head) + dot + rest
 
 
 def rounded(value: float, digits: int = DIGITS) -> float:
@@ -41,15 +50,16 @@ def swept_part(key: str, value: str) -> str:
 
 
 def run_name(choices: Mapping[str, Any], swept: Mapping[str, str] | None = None, seed: Any = None) -> str:
-    """``mvrft_d · usm_load · case3 · seed 0``: method, plant, then the sweep's own axes (a single
-    run: its data source), short and unique within a sweep."""
-    parts = [str(choices.get("method")), str(choices.get("plant"))]
+    """A sweep's job: what differs between its jobs first, in the sweep's order, then the method and
+    plant they share (``case3 · mvrft_d · usm_load``, unique in its first characters, where the UI
+    cuts a long name); a single run: method, plant and data source (``mvrft_d · usm_load · sinusoid``)."""
     if swept:
-        parts += [swept_part(k, v) for k, v in swept.items() if k not in ("method", "plant")]
+        parts = [swept_part(k, v) for k, v in swept.items()]
+        parts += [str(choices.get(k)) for k in ("method", "plant") if k not in swept]
         if "seed" not in swept and seed not in (None, 0):
             parts.append(f"seed {seed}")
     else:
-        parts.append(str(choices.get("data")))
+        parts = [str(choices.get("method")), str(choices.get("plant")), str(choices.get("data"))]
         if choices.get("case"):
             parts.append(str(choices["case"]))
         if seed not in (None, 0):
@@ -69,13 +79,13 @@ def short_params(choices: Mapping[str, Any], values: Mapping[str, str], defaults
     """The choices as short params, then each flattened config value that differs from the composed
     defaults of these choices (all of them when the defaults are unknown) or that was typed (a key
     in ``typed`` or under one), without ``_target_`` paths, ``None`` values or tracking settings."""
-    out = {k: str(choices[k]) for k in CHOICE_PARAMS if choices.get(k) not in (None, "")}
+    out = {param_name(k): str(choices[k]) for k in CHOICE_PARAMS if choices.get(k) not in (None, "")}
     for key, value in values.items():
         if (key.endswith("_target_") or value in ("None", "null") or key.startswith(("tracking.", "hydra."))
-                or key in out):
+                or param_name(key) in out):
             continue
         if defaults is None or defaults.get(key) != value or any(key == t or key.startswith(t + ".") for t in typed):
-            out[key] = value
+            out[param_name(key)] = value
     return out
 
 
@@ -105,23 +115,27 @@ def job_description(doc: Mapping[str, Any]) -> str:
 
 
 def parent_description(command: str, axes: Mapping[str, list[str]], size: int, failures: list[tuple[str, str]],
-                       table: str) -> str:
-    """The sweep's command, axes, job count, failed jobs and its summary table (markdown)."""
+                       table: str, results: Sequence[str] = ()) -> str:
+    """The sweep's command, axes, job count, its results (the winner of each group, the best job),
+    failed jobs and its summary table (markdown)."""
     lines = [f"`{command}`", "",
-             f"{size} jobs over " + ", ".join(f"{k} ∈ {{{', '.join(v)}}}" for k, v in axes.items()), "",
-             f"failed jobs: {len(failures)}" + "".join(f"\n- {where}: {err}" for where, err in failures), ""]
+             f"{size} jobs over " + ", ".join(f"{k} ∈ {{{', '.join(v)}}}" for k, v in axes.items()), ""]
+    if results:
+        lines += [*(f"- {line}" for line in results), ""]
+    lines += [f"failed jobs: {len(failures)}" + "".join(f"\n- {where}: {err}" for where, err in failures), ""]
     return "\n".join([*lines, table])[:60000]
 
 
-def sweep_metrics(rows: list[Mapping[str, Any]]) -> dict[str, float]:
-    """The parent's metrics: the best J and the mean J per method over the sweep's finished jobs."""
-    js = [(r.get("method"), r.get("J")) for r in rows if r.get("status") == "ok" and r.get("J") is not None]
+def sweep_metrics(rows: list[Mapping[str, Any]], metric: str = "J") -> dict[str, float]:
+    """The parent's metrics: the best ``metric`` and its mean per method over the sweep's ranked jobs
+    (``best_J``, ``mean_J.vrft``; ``best_J_track`` for a sweep without a reference model)."""
+    js = [(r.get("method"), r.get(metric)) for r in rows if r.get(metric) is not None]
     if not js:
         return {}
-    out = {"best_J": rounded(min(j for _, j in js))}
+    out = {f"best_{metric}": rounded(min(j for _, j in js))}
     for method in sorted({m for m, _ in js if m}):
         vals = [j for m, j in js if m == method]
-        out[f"mean_J.{method}"] = rounded(sum(vals) / len(vals))
+        out[f"mean_{metric}.{method}"] = rounded(sum(vals) / len(vals))
     return out
 
 

@@ -257,3 +257,32 @@ def plot_online(path: Path, t, trace, names, title: str = "", shaded: Sequence[t
     for a in ax:
         a.legend(**LEGEND)
     return _save(plt, fig, path)
+
+
+#: Bar colours of a sweep's figure, by verdict.
+VERDICT_COLOURS = {"improved": "tab:green", "no_better": "tab:orange", "suspect": "tab:purple", "unstable": "tab:red"}
+
+
+def plot_sweep(path: Path, rows: Sequence[tuple[str, float, str]], metric: str, title: str = "") -> Path | None:
+    """A sweep's jobs side by side: one bar of ``metric`` per job (name, value, verdict), lowest
+    first, coloured by verdict; a logarithmic axis where the values span more than two decades."""
+    if not rows:
+        return None
+    rows = sorted(rows, key=lambda r: r[1])
+    plt, fig, _ = _figure(1)
+    fig.set_size_inches(10, 1.2 + 0.28 * len(rows))
+    ax = fig.axes[0]
+    values = np.array([v for _, v, _ in rows])
+    ax.barh(range(len(rows)), values, color=[VERDICT_COLOURS.get(v, "tab:gray") for _, _, v in rows])
+    ax.set_yticks(range(len(rows)), [name for name, _, _ in rows], fontsize=8)
+    ax.invert_yaxis()
+    positive = values[values > 0]
+    if positive.size and positive.max() > 100 * positive.min():
+        ax.set_xscale("log")
+    ax.set_xlabel(f"{metric} (lower is better)")
+    from matplotlib.patches import Patch
+
+    shown = [v for v in VERDICT_COLOURS if any(r[2] == v for r in rows)]
+    ax.legend(handles=[Patch(color=VERDICT_COLOURS[v], label=v) for v in shown], **LEGEND)
+    ax.set_title(title or f"{metric} of each job", fontsize=10)
+    return _save(plt, fig, path)

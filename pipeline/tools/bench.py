@@ -336,6 +336,11 @@ def launcher_overhead(jobs: int = 200, workers: int = 2, only: Sequence[str] | N
     return rows
 
 
+#: What each benchmark costs on a 2-core machine, roughly (stated before it runs).
+DURATION = {"vrft": "10 s", "end_to_end": "30 s", "single_run": "1 min", "mvrft_d": "1 min", "table1": "3 min",
+            "vtiger": "1 min", "frit_rls": "20 s", "prediction": "30 s",
+            "launchers": "15-25 min (200 jobs on 3 launchers)"}
+
 BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("vrft", vrft_scaling, False),
     ("end_to_end", end_to_end, True),
@@ -357,10 +362,12 @@ def main(argv=None) -> int:
     ap.add_argument("--launchers", nargs="*", help=f"the seed study's launchers (default all: "
                                                    f"{', '.join(n.split(' ')[0] for n in LAUNCHERS)})")
     args = ap.parse_args(argv)
+    chosen = [(name, fn) for name, fn, slow in BENCHMARKS
+              if not (args.only and name not in args.only) and not (args.quick and slow)]
+    print("benchmarks: " + ", ".join(f"{name} (~{DURATION[name]})" for name, _ in chosen)
+          + "; every figure prints as it is measured", file=sys.stderr, flush=True)
     print("| figure | value | target |\n|---|---|---|")
-    for name, fn, slow in BENCHMARKS:
-        if (args.only and name not in args.only) or (args.quick and slow):
-            continue
+    for name, fn in chosen:
         for row in (fn(jobs=args.jobs, only=args.launchers) if name == "launchers" else fn()):
             print("| " + " | ".join(row) + " |", flush=True)
     return 0

@@ -91,3 +91,14 @@ def vtiger(df: pd.DataFrame) -> tuple[pd.DataFrame]:
 
 
 LAYOUTS = {"table1": table1, "vtiger": vtiger}
+
+
+def _column(df: pd.DataFrame, name: str) -> pd.Series:
+    return df[name] if name in df else pd.Series(None, index=df.index, dtype=object)
+
+
+#: The jobs each layout can show (``--sweep latest`` is the latest sweep of such jobs).
+KINDS = {"table1": lambda df: _column(df, "tags.choice.case").notna(),
+         "vtiger": lambda df: _column(df, "tags.choice.method") == "vtiger"}
+KIND_HINT = {"table1": "run `python -m pipeline -m experiment=table1`",
+             "vtiger": "run `python -m pipeline -m experiment=vtiger_g1_g9`"}

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,12 +53,14 @@ from methods.core.errors import DataError
 from methods.predict.common import tolerance
 from pipeline import config
 from pipeline.config.compose import make_controller
+from pipeline.record.console import markdown_table
 from pipeline.stages.acquire import acquire
 from pipeline.stages.prediction import LABELS, check
 from pipeline.stages.prefilter import prefilter
 from pipeline.stages.tune import tune_offline
 from pipeline.stages.validate import Validation, initial_metrics, validate
 from pipeline.stages.verdict import judge
+from pipeline.tools import Progress, output_path
 
 #: The figures judged.
 FIGURES = ("overshoot_pct", "settling_time_s", "gain_margin_db", "phase_margin_deg")
@@ -307,19 +310,29 @@ def figure(df, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def study(family: str = "g", plants=None, kinds=None, seeds=range(10), predictor: str = "auto", jobs: int = 1):
+def study(family: str = "g", plants=None, kinds=None, seeds=range(10), predictor: str = "auto", jobs: int = 1,
+          show_progress: bool = False):
     """All cases as one table (pandas), one row per predicted controller."""
     import pandas as pd
 
     fam = FAMILIES[family]
     cases = [(family, p, k, s, predictor) for p in (plants or fam.plants) for k in (kinds or fam.kinds)
              for s in seeds]
+    progress = Progress(len(cases), "experiments") if show_progress else None
     if jobs > 1:
         from joblib import Parallel, delayed
 
-        parts = Parallel(n_jobs=jobs)(delayed(run_case)(*c) for c in cases)
+        parts = []
+        for part in Parallel(n_jobs=jobs, return_as="generator")(delayed(run_case)(*c) for c in cases):
+            parts.append(part)
+            if progress:
+                progress.step()
     else:
-        parts = [run_case(*c) for c in cases]
+        parts = []
+        for c in cases:
+            parts.append(run_case(*c))
+            if progress:
+                progress.step()
     return pd.DataFrame([r for part in parts for r in part])
 
 
@@ -335,23 +348,28 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per plant and experiment (default: 10)")
     parser.add_argument("--predictor", default="auto", help="validate.predictor (default: auto)")
     parser.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib)")
-    parser.add_argument("--figure", type=Path, default=None, help="write the predicted-vs-true figure here")
-    parser.add_argument("--csv", type=Path, default=None, help="write one row per predicted controller here")
+    parser.add_argument("--figure", type=Path, default=None,
+                        help="write the predicted-vs-true figure here (a bare name: into outputs/)")
+    parser.add_argument("--csv", type=Path, default=None,
+                        help="write one row per predicted controller here (a bare name: into outputs/)")
     args = parser.parse_args(argv)
     fam = FAMILIES[args.family]
     unknown = sorted(set(args.plants or ()) - set(fam.plants))
     if unknown:
         parser.error(f"--plants: {', '.join(unknown)} not in family {args.family} ({', '.join(fam.plants)})")
     logging.basicConfig(level=logging.ERROR)
-    import pandas as pd
 
-    df = study(args.family, args.plants, args.kinds, range(args.seeds), args.predictor, args.jobs)
+    n = len(args.plants or fam.plants) * len(args.kinds or fam.kinds) * args.seeds
+    print(f"prediction study ({args.family}): {n} experiments on {args.jobs} process(es); each takes 2-6 s of one "
+          f"core, about {n * 4 / max(args.jobs, 1) / 60:.0f} min in all (progress below)", file=sys.stderr, flush=True)
+    df = study(args.family, args.plants, args.kinds, range(args.seeds), args.predictor, args.jobs, show_progress=True)
     if args.csv:
-        df.to_csv(args.csv, index=False)
+        df.to_csv(path := output_path(args.csv), index=False)
+        print(f"wrote {len(df)} rows to {path}", file=sys.stderr)
     if args.figure:
-        figure(df, args.figure, fam.title)
-    with pd.option_context("display.width", 250, "display.max_columns", 40):
-        print(summary(df).to_string(index=False))
+        figure(df, path := output_path(args.figure), fam.title)
+        print(f"wrote the figure to {path}", file=sys.stderr)
+    print(markdown_table(summary(df)))
     c = claims(df)
     print(f"figures reported where defined {100 * c['reported']:.0f} %, right {100 * c['right']:.0f} %, covered "
           f"{100 * c['covered']:.0f} %; stability right {100 * c['stability_right']:.0f} %; false 'improved' "

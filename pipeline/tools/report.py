@@ -25,7 +25,8 @@ import pandas as pd
 from pipeline.config.schema import TrackingSettings
 from pipeline.record.console import markdown_table
 from pipeline.record.links import runs_url
-from pipeline.tools.paper_tables import LAYOUTS
+from pipeline.tools import output_path
+from pipeline.tools.paper_tables import KIND_HINT, KINDS, LAYOUTS
 from pipeline.tracking.store import (
     DEFAULT_EXPERIMENT,
     bound_http_retries,
@@ -37,7 +38,7 @@ from pipeline.tracking.store import (
 
 
 def runs_frame(uri: str | None = None, experiment: str = DEFAULT_EXPERIMENT, sweep: str | None = None,
-               status: str | None = "FINISHED") -> pd.DataFrame:
+               status: str | None = "FINISHED", kind: str | None = None) -> pd.DataFrame:
     """One row per job run: ``choice.*`` tags, ``metrics.*``, ``params.*`` and run info.
 
     Parameters
@@ -45,9 +46,12 @@ def runs_frame(uri: str | None = None, experiment: str = DEFAULT_EXPERIMENT, swe
     uri : str, optional
         Tracking URI (default: ``MLFLOW_TRACKING_URI`` or the embedded store under ./outputs).
     sweep : str, optional
-        A parent run id, or ``latest`` for the most recent sweep: only its jobs.
+        Only the jobs of a sweep: its parent run id, its folder (``outputs/multirun/<date>/<time>``),
+        or ``latest`` for the most recent sweep (of the layout ``kind``, when given).
     status : str, optional
         Keep runs with this status (None: all).
+    kind : str, optional
+        A paper layout (``table1``, ``vtiger``): ``latest`` is the latest sweep whose jobs it can show.
     """
     import mlflow
 
@@ -74,10 +78,14 @@ def runs_frame(uri: str | None = None, experiment: str = DEFAULT_EXPERIMENT, swe
     is_parent = df["tags.sweep.overrides"].notna() if "tags.sweep.overrides" in df else pd.Series(False, index=df.index)
     if sweep:
         if sweep == "latest":
-            return _latest_sweep(df, is_parent, status)
-        if parent_col not in df:
+            return _latest_sweep(df, is_parent, status, kind)
+        folder = Path(sweep).expanduser()
+        if folder.is_dir() and "tags.sweep.dir" in df:  # (a sweep's folder: its jobs, by the folder they name)
+            df = df[(df["tags.sweep.dir"] == str(folder.resolve())) & ~is_parent]
+        elif parent_col not in df:
             return df.iloc[0:0]
-        df = df[df[parent_col] == sweep]
+        else:
+            df = df[df[parent_col] == sweep]
     else:
         df = df[~is_parent]
     if status:
@@ -112,12 +120,20 @@ def ui_url(uri: str | None, experiment: str, sweep: str) -> str:
                     f"tags.`sweep.dir` = '{folder}'")
 
 
-def _latest_sweep(df: pd.DataFrame, is_parent: pd.Series, status: str | None) -> pd.DataFrame:
+def _latest_sweep(df: pd.DataFrame, is_parent: pd.Series, status: str | None, kind: str | None = None
+                  ) -> pd.DataFrame:
     """The jobs of the most recently started sweep (by its folder, so a sweep whose parent run could
-    not be created is still found); an error if it has no runs to show."""
+    not be created is still found), of the layout ``kind`` if given (the latest Table-1 sweep, even
+    when another sweep ran since); an error if it has no runs to show."""
     if "tags.sweep.dir" not in df or not df["tags.sweep.dir"].notna().any():
         raise SystemExit("error: --sweep latest: there is no sweep in the store")
-    started = df[df["tags.sweep.dir"].notna()].groupby("tags.sweep.dir")["start_time"].min()
+    in_sweep = df["tags.sweep.dir"].notna()
+    if kind in KINDS:
+        shown = df.loc[in_sweep & ~is_parent & KINDS[kind](df), "tags.sweep.dir"]
+        if shown.empty:
+            raise SystemExit(f"error: --sweep latest: no sweep in the store has {kind} jobs ({KIND_HINT[kind]})")
+        in_sweep &= df["tags.sweep.dir"].isin(set(shown))
+    started = df[in_sweep].groupby("tags.sweep.dir")["start_time"].min()
     latest = started.idxmax()
     jobs = df[(df["tags.sweep.dir"] == latest) & ~is_parent]
     if status:
@@ -215,25 +231,28 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="runs (default: grouped by choices) or a paper layout: table1, vtiger")
     ap.add_argument("--uri", help="tracking URI (default: $MLFLOW_TRACKING_URI or ./outputs/mlflow.db)")
     ap.add_argument("--experiment", default=DEFAULT_EXPERIMENT)
-    ap.add_argument("--sweep", help="parent run id of a sweep, or 'latest'")
+    ap.add_argument("--sweep", help="a sweep's parent run id, its folder, or 'latest' (of the layout's kind)")
     ap.add_argument("--by", nargs="*", help="choice groups to group by (default: those that vary)")
     ap.add_argument("--stat", default="mean", choices=STATS, help="statistic per group of runs (default: mean)")
     ap.add_argument("--all", action="store_true", help="every metric, not only J, J0, step figures and margins")
     ap.add_argument("--include-failed", action="store_true", help="include failed and running runs")
-    ap.add_argument("--csv", type=Path, help="write the table to this CSV file")
+    ap.add_argument("--csv", type=Path, help="write the table to this CSV file (a bare name: into outputs/)")
     ap.add_argument("--ui", action="store_true",
                     help="print the MLflow UI's URL of the sweep's runs (--sweep, default the latest) instead")
     args = ap.parse_args(argv)
     if args.ui:
         print(ui_url(args.uri, args.experiment, args.sweep or "latest"))
         return 0
-    df = runs_frame(args.uri, args.experiment, args.sweep, status=None)
+    df = runs_frame(args.uri, args.experiment, args.sweep, status=None, kind=args.layout)
     if not args.include_failed and not df.empty:
         left = df[df["status"] != "FINISHED"]
         if len(left):
             counts = ", ".join(f"{n} {k.lower()}" for k, n in left["status"].value_counts().items())
             print(f"left out: {counts} run(s), which are not results (--include-failed lists them)", file=sys.stderr)
         df = df[df["status"] == "FINISHED"].reset_index(drop=True)
+    if df.empty:
+        where = f"the sweep {args.sweep}" if args.sweep else f"experiment {args.experiment!r}"
+        raise SystemExit(f"error: no {'' if args.include_failed else 'finished '}runs in {where} to report")
     if args.layout != "runs":
         if args.layout not in LAYOUTS:
             raise SystemExit(f"error: unknown layout {args.layout!r}; choose runs or {', '.join(LAYOUTS)}")
@@ -242,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         tables = (table(df, args.by, args.stat, everything=args.all),)
     for i, out in enumerate(tables):
         if args.csv:
-            path = args.csv if i == 0 else args.csv.with_name(f"{args.csv.stem}_{i + 1}{args.csv.suffix}")
+            path = output_path(args.csv if i == 0 else args.csv.with_name(f"{args.csv.stem}_{i + 1}{args.csv.suffix}"))
             out.to_csv(path, index=False)
             print(f"wrote {len(out)} rows to {path}", file=sys.stderr)
         print(markdown_table(out) + "\n")

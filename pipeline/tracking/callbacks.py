@@ -33,9 +33,20 @@ from pipeline.config.environment import (
     sweep_size,
 )
 from pipeline.record import names
-from pipeline.record.links import runs_url
+from pipeline.record.links import run_url, runs_url, serve_port
 from pipeline.tracking.store import client, prepare, process_tags
-from pipeline.tracking.sweep import JobOutcome, sweep_failures, sweep_jobs, sweep_table
+from pipeline.tracking.sweep import (
+    JobOutcome,
+    best_job,
+    figure,
+    rank_metric,
+    sweep_failures,
+    sweep_jobs,
+    sweep_table,
+    verdict_counts,
+    winners,
+    write_outcome,
+)
 
 log = logging.getLogger(__name__)
 
@@ -165,18 +176,48 @@ class PipelineCallback(Callback):
         os.environ[PARENT_ENV] = self._parent
         log.info("MLflow parent run %s for the sweep", self._parent)
 
+    def _results(self, jobs: list[JobOutcome], ui_url: str | None) -> tuple[str | None, list[str]]:
+        """(the figure the jobs are ranked on, one line per group winner and one for the best job),
+        each with the link to its run where it was tracked."""
+        metric = rank_metric(jobs)
+        if metric is None:
+            return None, []
+
+        def link(job: JobOutcome) -> str:
+            run = (job.doc or {}).get("mlflow_run_id")
+            return f" {run_url(self._uri, self._exp, run, ui_url)}" if run and self._uri and self._exp else ""
+
+        lines = []
+        for w in winners(jobs, self._axes, metric):
+            mean = f"mean of {w.jobs} jobs" if w.jobs > 1 else "1 job"
+            if len(w.scores) > 1:
+                ranking = ", ".join(f"{m} {v:.4g}" for m, v in w.scores.items())
+                head = f"winner of {w.group}: {w.label} ({metric}, {mean} each: {ranking})"
+            else:
+                against = f", initially {w.initial:.4g}" if w.initial is not None else ""
+                head = f"{w.group}: {w.label} {metric} {w.value:.4g} ({mean}{against})"
+            lines.append(f"{head}, best job {w.job.name}{link(w.job)}")
+        best = best_job(jobs, metric)
+        if best is not None and len(lines) != 1:
+            lines.append(f"best {metric} {figure(best, metric):.4g}: job {best.name}{link(best)}")
+        return metric, lines
+
     def _close_parent(self, jobs: list[JobOutcome], failures: list[tuple[str, str]], table: str, sweep_dir: Path,
-                      expected: int | None) -> None:
+                      expected: int | None, metric: str | None, results: list[str]) -> None:
         assert self._uri is not None and self._parent is not None
         store = client(self._uri)
-        rows = [{"method": (j.doc or {}).get("method"), "status": (j.doc or {}).get("status"),
-                 "J": ((j.doc or {}).get("metrics") or {}).get("J")} for j in jobs]
+        rows = [{"method": (j.doc or {}).get("method"),
+                 metric: ((j.doc or {}).get("metrics") or {}).get(metric)} for j in jobs
+                if metric and j.doc and j.doc.get("status") == "ok" and j.doc.get("verdict") != "unstable"]
         store.set_tag(self._parent, "sweep.failed_jobs", str(len(failures)))
+        if metric:
+            store.set_tag(self._parent, "sweep.ranked_on", metric)
         store.set_tag(self._parent, "mlflow.note.content",
-                      names.parent_description(self._command, self._axes, expected or len(jobs), failures, table))
-        for key, value in names.sweep_metrics(rows).items():
+                      names.parent_description(self._command, self._axes, expected or len(jobs), failures, table,
+                                               results))
+        for key, value in (names.sweep_metrics(rows, metric) if metric else {}).items():
             store.log_metric(self._parent, key, value)
-        for name in ("summary.csv", "summary.md"):
+        for name in ("summary.csv", "summary.md", "sweep.json", "sweep.png"):
             if (sweep_dir / name).exists():
                 store.log_artifact(self._parent, str(sweep_dir / name))
         store.set_terminated(self._parent, status="FAILED" if failures else "FINISHED")
@@ -184,6 +225,7 @@ class PipelineCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         spec = launch_spec(config)
         sweep_dir = spec.sweep_dir
+        ui_url = spec.tracking.ui_url if spec.tracking else None
         expected = sweep_size()
         jobs = sweep_jobs(sweep_dir, self._uri, self._parent, expected)
         table = ""
@@ -194,14 +236,27 @@ class PipelineCallback(Callback):
         except Exception as err:  # noqa: BLE001 - the table is a convenience; the summaries are safe
             log.warning("no sweep table: %s", one_line(err))
         failures = sweep_failures(jobs, spec.failing, expected)
+        metric, results = self._results(jobs, ui_url)
+        for line in results:
+            print(line, flush=True)
+        try:
+            write_outcome(sweep_dir, jobs, self._axes or spec.axes or {}, metric,
+                          draw=config.get("plots", True) is True)
+        except Exception as err:  # noqa: BLE001 - a convenience beside the table; the summaries are safe
+            log.warning("no sweep.json / sweep.png: %s", one_line(err))
+        counts = verdict_counts(jobs)
+        print(f"{len(jobs)} job(s): " + ", ".join(f"{n} {v}" for v, n in counts.items())
+              + (f"; the table in {sweep_dir / 'summary.md'} and summary.csv" if table else f"; in {sweep_dir}"),
+              flush=True)
         if self._parent and self._uri:
             try:
-                self._close_parent(jobs, failures, table, sweep_dir, expected)
+                self._close_parent(jobs, failures, table, sweep_dir, expected, metric, results)
             except Exception as err:  # noqa: BLE001 - the jobs' own runs are closed already
                 log.warning("MLflow parent run could not be closed (%s)", one_line(err))
             serve = "" if self._uri.startswith("http") else \
-                f"  (after: mlflow ui --backend-store-uri {shlex.quote(self._uri)})"
-            print(f"MLflow sweep: {runs_url(self._uri, self._exp)}{serve}", flush=True)
+                f"  (after: mlflow ui --backend-store-uri {shlex.quote(self._uri)}{serve_port(ui_url)})"
+            jobs_only = f"tags.mlflow.parentRunId = '{self._parent}'"
+            print(f"MLflow sweep: {runs_url(self._uri, self._exp, jobs_only, ui_url, metric)}{serve}", flush=True)
             os.environ.pop(PARENT_ENV, None)
         for key in (SIZE_ENV, KEYS_ENV, DOWN_ENV):
             os.environ.pop(key, None)

@@ -27,7 +27,7 @@ import time
 import urllib.request
 from pathlib import Path
 
-from pipeline.tracking.store import db_path, sqlite_uri
+from pipeline.tracking.store import db_path, seed, sqlite_uri
 
 
 def command(backend: str, artifacts: Path, host: str, port: int, workers: int,
@@ -148,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     if (db := db_path(backend)) is not None:
         db.parent.mkdir(parents=True, exist_ok=True)
+        if not (db.exists() and db.stat().st_size):
+            seed(db)  # (a copy of the kept empty store: MLflow would migrate a new one for seconds)
     artifacts.mkdir(parents=True, exist_ok=True)
     root.mkdir(parents=True, exist_ok=True)
     env = {**os.environ}

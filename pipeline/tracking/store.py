@@ -36,6 +36,9 @@ except ImportError:  # pragma: no cover
 log = logging.getLogger(__name__)
 
 DEFAULT_EXPERIMENT = "ddtune"
+#: The experiment's kind for MLflow 3's UI: a classic experiment opens on its runs table (an
+#: experiment without a kind opens on the GenAI traces page, "Send your first trace").
+KIND = ("mlflow.experimentKind", "custom_model_development")
 
 
 def resolve_uri(settings: TrackingSettings, launch_dir: str | Path) -> tuple[str, str | None]:
@@ -172,8 +175,10 @@ def ensure_experiment(uri: str, name: str, artifact_root: str | None) -> str:
         check_server(uri)
     with store_lock(uri):
         db = db_path(uri)
+        fresh = False
         if db is not None:
             check_store(db)
+            fresh = not (db.exists() and db.stat().st_size) and not seed(db)
         store = client(uri)
         try:
             exp = store.get_experiment_by_name(name)
@@ -182,16 +187,73 @@ def ensure_experiment(uri: str, name: str, artifact_root: str | None) -> str:
                 raise TrackingError(f"the tracking server {uri} asks for a login: set MLFLOW_TRACKING_USERNAME and "
                                     "MLFLOW_TRACKING_PASSWORD (ddtune-server prints both)") from None
             raise
+        if fresh:
+            _keep_template(db)
         if exp is None:
             location = f"{artifact_root}/{name}" if artifact_root else None
-            exp_id = store.create_experiment(name, artifact_location=location)
+            exp_id = store.create_experiment(name, artifact_location=location, tags=dict([KIND]))
         else:
             exp_id = exp.experiment_id
+            if KIND[0] not in exp.tags:  # (an experiment made before: the UI would open its GenAI view)
+                store.set_experiment_tag(exp_id, *KIND)
         close_stale_runs(store, exp_id)
         artifacts = local_path(artifact_root) if db is not None and artifact_root else None
         if artifacts is not None:
             _repair_once(artifacts)
     return exp_id
+
+
+def template_path() -> Path:
+    """The empty store kept for this MLflow version (``$XDG_CACHE_HOME/ddtune``, default ``~/.cache/ddtune``)."""
+    from importlib.metadata import version  # (not mlflow's own: the server's wrapper never imports mlflow)
+
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return cache / "ddtune" / f"mlflow-{version('mlflow')}-empty.db"
+
+
+def seed(db: Path) -> bool:
+    """Start a new SQLite store (embedded, or a tracking server's) as a copy of the kept empty one
+    (MLflow migrates a new one for 1.5–6 s; a copy takes milliseconds); False when there is none or
+    it is unusable."""
+    import sqlite3
+
+    template = template_path()
+    try:
+        with contextlib.closing(sqlite3.connect(f"file:{template}?mode=ro", uri=True)) as con:
+            tables = {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
+            if not {"alembic_version", "experiments", "runs"} <= tables or any(t.startswith("_alembic_tmp_")
+                                                                           for t in tables):
+                raise sqlite3.DatabaseError("not a complete MLflow store")
+            with contextlib.closing(sqlite3.connect(db)) as new:
+                con.backup(new)
+    except (OSError, sqlite3.Error) as err:
+        log.debug("new store %s not seeded from %s: %s", db, template, err)
+        with contextlib.suppress(OSError):
+            if template.exists():
+                template.unlink()  # (damaged: the next new store makes it again)
+            db.unlink()
+        return False
+    return True
+
+
+def _keep_template(db: Path) -> None:
+    """Keep the store MLflow has just created, emptied of its Default experiment (MLflow makes that
+    again, with the new store's own artifact folder, when it opens a copy), for the next new store."""
+    import sqlite3
+
+    template = template_path()
+    tmp = template.with_name(f"{template.name}.{os.getpid()}.tmp")
+    try:
+        template.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.closing(sqlite3.connect(db)) as con, contextlib.closing(sqlite3.connect(tmp)) as out:
+            con.backup(out)
+            out.execute("delete from experiments")
+            out.commit()
+        os.replace(tmp, template)  # (whole or absent: another process may be reading the old one)
+    except (OSError, sqlite3.Error) as err:
+        log.debug("the empty store was not kept at %s: %s", template, err)
+        with contextlib.suppress(OSError):
+            tmp.unlink()
 
 
 #: The marker of an embedded store whose artifacts hold no symbolic link (see :func:`_repair_once`).

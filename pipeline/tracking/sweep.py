@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import logging
+import math
+from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -151,3 +153,140 @@ def sweep_table(jobs: Iterable[JobOutcome], keys: list[str], sweep_dir: Path | N
         df.to_csv(sweep_dir / "summary.csv", index=False)
         (sweep_dir / "summary.md").write_text(text + "\n")
     return text
+
+
+def figure(job: JobOutcome, metric: str) -> float | None:
+    """The job's ``metric`` where it is a finite number, else None."""
+    value = ((job.doc or {}).get("metrics") or {}).get(metric)
+    return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
+
+
+def _ranked(job: JobOutcome) -> bool:
+    """A finished job whose figures describe a loop that settles (an unstable one's J is meaningless)."""
+    return job.doc is not None and job.doc.get("status") == "ok" and job.doc.get("verdict") != "unstable"
+
+
+def rank_metric(jobs: Iterable[JobOutcome]) -> str | None:
+    """The figure a sweep's jobs are ranked on: ``J`` (against the reference model) where every
+    ranked job has it, else ``J_track`` (Σ(y − r)², which every method has: V-Tiger's sweeps); None
+    when no job can be ranked."""
+    ranked = [j for j in jobs if _ranked(j)]
+    for metric in ("J", "J_track"):
+        if ranked and all(figure(j, metric) is not None for j in ranked):
+            return metric
+    return None
+
+
+#: The figure of the initial loop beside each ranking figure.
+INITIAL = {"J": "J0", "J_track": "J0_track"}
+
+
+@dataclass(frozen=True)
+class Winner:
+    """The best contender of one group of a sweep's jobs.
+
+    Attributes
+    ----------
+    group : str
+        The group's values of the swept keys other than ``method`` and ``seed`` (``case=case3``),
+        or ``all jobs``.
+    label : str
+        The winning method (with ``method`` swept: the lowest mean over the group's seeds), else the
+        group's own method.
+    value, initial : float or None
+        Its figure (``metric``) and the initial loop's (``J0``/``J0_track``), means over its jobs.
+    job : JobOutcome
+        Its best job (the one to open).
+    scores : dict
+        Every method of the group and its mean ``metric``, lowest first.
+    jobs : int
+        The winner's jobs in the group (its seeds).
+    """
+
+    group: str
+    label: str
+    value: float
+    initial: float | None
+    job: JobOutcome
+    scores: dict[str, float] = field(default_factory=dict)
+    jobs: int = 1
+
+
+def _values(job: JobOutcome) -> dict[str, str]:
+    pairs = (o.split("=", 1) for o in job.overrides if "=" in o)
+    return {k.lstrip("+~"): v for k, v in pairs}
+
+
+def _mean(values: list[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return sum(known) / len(known) if known else None
+
+
+def winners(jobs: Iterable[JobOutcome], axes: Iterable[str], metric: str) -> list[Winner]:
+    """The winner of each group (per case for Table 1, per plant for the V-Tiger presets): the
+    method with the lowest mean ``metric`` over the group's finished, non-diverging jobs, in the
+    sweep's order (a group of one method: that method, beside its initial loop)."""
+    axes = list(axes)
+    keys = [k for k in axes if k not in ("method", "seed")]
+    groups: dict[str, dict[str, list[JobOutcome]]] = {}
+    for job in jobs:
+        if not _ranked(job) or figure(job, metric) is None:
+            continue
+        values = _values(job)
+        group = ",".join(f"{k}={values.get(k)}" for k in keys) or "all jobs"
+        method = values.get("method") or str((job.doc or {}).get("method"))
+        groups.setdefault(group, {}).setdefault(method, []).append(job)
+    out = []
+    for group, contenders in groups.items():
+        scores = {m: _mean([figure(j, metric) for j in js]) or 0.0 for m, js in contenders.items()}
+        best = min(scores, key=lambda m: scores[m])
+        job = min(contenders[best], key=lambda j: figure(j, metric) or math.inf)
+        initial = _mean([figure(j, INITIAL[metric]) for j in contenders[best]])
+        ordered = dict(sorted(scores.items(), key=lambda kv: kv[1]))
+        out.append(Winner(group, best, scores[best], initial, job, ordered, len(contenders[best])))
+    return out
+
+
+def best_job(jobs: Iterable[JobOutcome], metric: str) -> JobOutcome | None:
+    """The finished, non-diverging job with the lowest ``metric``."""
+    ranked = [j for j in jobs if _ranked(j) and figure(j, metric) is not None]
+    return min(ranked, key=lambda j: figure(j, metric) or 0.0) if ranked else None
+
+
+def verdict_counts(jobs: Iterable[JobOutcome]) -> dict[str, int]:
+    """How many jobs got each verdict (``failed``/``killed`` for those that did not complete)."""
+    counts: Counter[str] = Counter()
+    for job in jobs:
+        doc = job.doc or {"status": "unreadable"}
+        counts[str(doc.get("verdict") if doc.get("status") == "ok" else doc.get("status"))] += 1
+    return dict(counts)
+
+
+def write_outcome(sweep_dir: Path, jobs: list[JobOutcome], axes: dict[str, list[str]], metric: str | None,
+                  draw: bool = True) -> None:
+    """``sweep.json`` (the figure the jobs are ranked on, the winner of each group with every
+    method's score, the best job, the count per verdict) and, with ``draw``, ``sweep.png`` (every
+    job's figure, lowest first) in the sweep folder."""
+    from pipeline.record.artifacts import write_json
+
+    found = winners(jobs, axes, metric) if metric else []
+    best = best_job(jobs, metric) if metric else None
+
+    def job_ref(job: JobOutcome) -> dict[str, Any]:
+        return {"job": job.name, "mlflow_run_id": (job.doc or {}).get("mlflow_run_id"),
+                metric or "value": figure_of(job)}
+
+    def figure_of(job: JobOutcome) -> float | None:
+        return figure(job, metric) if metric else None
+
+    write_json(sweep_dir / "sweep.json", {
+        "ranked_on": metric, "axes": axes, "verdicts": verdict_counts(jobs),
+        "winners": [{"group": w.group, "method": w.label, metric or "value": w.value, "initial": w.initial,
+                     "scores": w.scores, **job_ref(w.job)} for w in found],
+        "best": job_ref(best) if best else None})
+    if draw and metric:
+        from pipeline.record.plots import plot_sweep
+
+        rows = [(j.name, v, str((j.doc or {}).get("verdict"))) for j in jobs if _ranked(j)
+                and (v := figure(j, metric)) is not None]
+        plot_sweep(sweep_dir / "sweep.png", rows, metric)
