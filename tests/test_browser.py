@@ -41,22 +41,36 @@ def ui(tracking_server, tmp_path_factory):
     check_sweep(res, cwd, tracking_server, jobs=4)
     assert f"MLflow sweep: {tracking_server}/#/experiments/" in res.stdout
     (sweep_dir,) = list(cwd.glob("outputs/multirun/*/*"))
-    return tracking_server, sweep_dir, cwd
+    return tracking_server, sweep_dir, cwd, res.stdout
 
 
 @pytest.fixture(scope="module")
-def page(ui):
+def browser(ui):
     with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
-        yield browser.new_page(viewport={"width": 1600, "height": 1000})
-        browser.close()
+        chromium = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
+        yield chromium
+        chromium.close()
+
+
+@pytest.fixture(scope="module")
+def page(browser):
+    return browser.new_page(viewport={"width": 1600, "height": 1000})
+
+
+@pytest.fixture
+def fresh_page(browser):
+    """A page of a new browser context: what a user sees who never opened the UI (no grouping,
+    columns or sort kept from another page)."""
+    context = browser.new_context(viewport={"width": 1600, "height": 1000})
+    yield context.new_page()
+    context.close()
 
 
 def sweep_page(ui, capsys) -> str:
     """The URL ``ddtune-report --ui`` prints (its code, in this process): the classic runs view of the sweep's jobs."""
     from pipeline.tools.report import main
 
-    url, _, _ = ui
+    url, *_ = ui
     capsys.readouterr()
     assert main(["--ui", "--uri", url]) == 0
     link = capsys.readouterr().out.strip().splitlines()[-1]
@@ -81,7 +95,7 @@ def test_grouping_by_method_gives_one_group_per_method_with_unique_job_names(ui,
 
 
 def test_every_job_shows_its_figures_and_gains_and_the_parent_its_table(ui, page):
-    url, sweep_dir, _ = ui
+    url, sweep_dir, *_ = ui
     parent = parent_of(url, sweep_dir)
     exp = parent.info.experiment_id
     _, jobs = children(url, parent.info.run_id)
@@ -142,7 +156,7 @@ def test_every_artifact_of_a_job_and_of_the_parent_opens(ui, page):
 
     import matplotlib.image
 
-    url, sweep_dir, _ = ui
+    url, sweep_dir, *_ = ui
     parent = parent_of(url, sweep_dir)
     client, jobs = children(url, parent.info.run_id)
     job = jobs[0]
@@ -172,24 +186,51 @@ def test_every_artifact_of_a_job_and_of_the_parent_opens(ui, page):
         page.screenshot(path=str(shots() / "summary_json.png"), full_page=True)
 
 
-def test_the_printed_experiment_link_opens_its_runs_table(ui, page):
+def test_the_printed_experiment_link_opens_its_runs_table(ui, fresh_page):
     """The experiment's link as a run prints it ("compare runs: ...") opens the classic runs table,
-    the sweep's jobs among its rows, not the GenAI traces page (MLflow 3.18's UI keeps its
+    the sweep's parent among its rows (its jobs nested under it), not the GenAI traces page (MLflow 3.18's UI keeps its
     GenAI / model-training switch in the browser: the link carries ``workflowType``; the experiment
     is also tagged as a model-training one, for the UIs that read its kind)."""
     from mlflow.tracking import MlflowClient
 
     from pipeline.record.links import runs_url
 
-    url, sweep_dir, _ = ui
+    url, sweep_dir, *_ = ui
     parent = parent_of(url, sweep_dir)
     exp = parent.info.experiment_id
 
     assert MlflowClient(url).get_experiment(exp).tags["mlflow.experimentKind"] == "custom_model_development"
-    _, jobs = children(url, parent.info.run_id)
+    page = fresh_page
     _open(page, runs_url(url, exp))
     try:
-        page.get_by_text(jobs[0].info.run_name, exact=True).first.wait_for(timeout=60000)
+        page.get_by_text(parent.info.run_name).first.wait_for(timeout=60000)
     finally:
         page.screenshot(path=str(shots() / "experiment.png"), full_page=True)
     assert "Send your first trace" not in page.inner_text("body")
+
+
+def test_which_method_wins_each_plant_takes_two_clicks_from_the_printed_link(ui, fresh_page):
+    """The sweep's printed link lists its jobs sorted by J; Group by → plant (two clicks) puts the
+    winner of each plant first in its group: the one the console and sweep.json name."""
+    import json
+
+    url, sweep_dir, _, stdout = ui
+    link = next(line.split("MLflow sweep: ", 1)[1].split()[0] for line in stdout.splitlines()
+                if line.startswith("MLflow sweep: "))
+    winners = {w["group"].split("=")[1]: w["method"] for w in json.loads((sweep_dir / "sweep.json").read_text())["winners"]}
+    page = fresh_page
+    _open(page, link)
+    page.get_by_text(re.compile(r"^g[12] · (vrft|frit)$")).first.wait_for(timeout=60000)
+    page.get_by_role("button", name="Group by").click()  # click 1
+    page.get_by_text("plant", exact=True).first.click()  # click 2
+    page.keyboard.press("Escape")
+    try:
+        page.get_by_text("Group: g1").first.wait_for(timeout=30000)
+    finally:
+        page.screenshot(path=str(shots() / "winners.png"), full_page=True)
+    lines = [line.strip() for line in page.inner_text("body").splitlines()]
+    first = {}
+    for i, line in enumerate(lines):
+        if m := re.fullmatch(r"Group: (g[12])", line):
+            first[m.group(1)] = next(n for n in lines[i + 1:] if JOB_NAME.match(n)).split(" · ")[1]
+    assert first == winners, (first, winners)

@@ -108,7 +108,24 @@ def test_a_worker_killed_mid_job_fails_that_job_alone(tmp_path, server, ray_env)
     assert sorted(r.info.status for r in runs) == ["FINISHED", "KILLED"]
 
 
+def test_a_cluster_address_that_nothing_answers_is_known_before_ray_waits():
+    """The check before Ray is joined (Ray itself retries for minutes): a host:port where nothing
+    listens is unreachable; ``auto`` and ``ray://`` addresses are Ray's to resolve."""
+    import socket
+
+    from pipeline.tracking.launchers import reachable
+
+    closed = free_port()
+    assert reachable(f"127.0.0.1:{closed}", timeout=1.0) is False
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.listen(1)
+        assert reachable(f"127.0.0.1:{sock.getsockname()[1]}", timeout=1.0) is True
+    assert reachable("auto") is None and reachable("ray://head:10001") is None
+
+
 @ON_RAY
+@pytest.mark.slow  # (a CLI sweep; the address check above runs in the default suite)
 def test_a_cluster_that_does_not_answer_is_one_line(tmp_path):
     res = cli("pipeline", *SWEEP[:-1], "seed=0,1", "hydra/launcher=ray_cluster", cwd=tmp_path,
               env={"RAY_ADDRESS": f"127.0.0.1:{free_port()}"}, timeout=120)

@@ -164,19 +164,28 @@ def test_documented_sweeps_and_side_commands_run_as_written(tmp_path):
             assert ("workflowType=machine_learning" if "--ui" in command else "|") in res.stdout, " ".join(command)
 
 
-@pytest.mark.cli
-def test_help_is_the_projects_and_its_examples_compose(tmp_path):
-    """``python -m pipeline --help`` (as the README shows it): what the tool does, every group with
-    its options, and five examples, each of which composes."""
-    from helpers import cli
+def test_help_is_the_projects_and_its_examples_compose(monkeypatch, capsys):
+    """``python -m pipeline --help`` (as the README shows it; the entry point ``python -m pipeline``
+    runs, in this process): what the tool does, every group with its options, and five examples,
+    each of which composes."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    from pipeline.__main__ import run
 
     assert HELP == [["python", "-m", "pipeline", "--help"]]
-    res = cli("pipeline", "--help", cwd=tmp_path)
-    assert res.returncode == 0 and res.stdout.startswith("ddtune: tune a controller"), res.stdout[:500]
+    monkeypatch.setattr("sys.argv", ["pipeline", "--help"])
+    capsys.readouterr()
+    try:
+        with pytest.raises(SystemExit) as exc:
+            run()
+    finally:
+        GlobalHydra.instance().clear()
+    out = capsys.readouterr().out
+    assert exc.value.code == 0 and out.startswith("ddtune: tune a controller"), out[:500]
     for group in ("plant", "method", "data", "controller", "optimiser", "experiment", "case"):
         options = sorted(p.stem for p in (ROOT / "conf" / group).glob("*.yaml"))
-        assert f"\n{group}: {', '.join(options)}\n" in res.stdout, group
-    examples = [line.strip() for line in res.stdout.split("Examples:\n")[1].split("\n\n")[0].splitlines()]
+        assert f"\n{group}: {', '.join(options)}\n" in out, group
+    examples = [line.strip() for line in out.split("Examples:\n")[1].split("\n\n")[0].splitlines()]
     assert len(examples) == 5
     for line in examples:
         argv = shlex.split(re.split(r"\s{3,}", line)[0])

@@ -42,18 +42,23 @@ def tables(db: Path) -> set[str]:
 
 # -- the store: created once, under a lock ---------------------------------------------------------------
 @pytest.mark.cli
-@pytest.mark.parametrize("n", [2, pytest.param(4, marks=pytest.mark.slow), pytest.param(8, marks=pytest.mark.slow)])
-def test_simultaneous_launches_into_a_new_store_are_all_tracked(tmp_path, n):
-    procs = [launch(*QUICK, f"seed={i}", f"hydra.run.dir=run{i}", cwd=tmp_path) for i in range(n)]
-    outs = [p.communicate(timeout=300) for p in procs]
-    for p, (_, err) in zip(procs, outs):
-        assert p.returncode == 0, err[-2000:]
-        assert "tracking unavailable" not in err and "not tracked" not in err, err[-2000:]
-    db = tmp_path / "outputs" / "mlflow.db"
-    assert not any(t.startswith("_alembic_tmp_") for t in tables(db))
-    assert sorted(s for s, _ in runs(db)) == ["FINISHED"] * n
-    for i in range(n):
-        assert json.loads((tmp_path / f"run{i}" / "summary.json").read_text())["mlflow_run_id"]
+@pytest.mark.parametrize("n, rounds", [(2, 1), pytest.param(8, 10, marks=pytest.mark.slow)])
+def test_simultaneous_launches_into_a_new_store_are_all_tracked(tmp_path, n, rounds):
+    """``n`` launches at once into a new folder: every run FINISHED, no "not tracked" line (the slow
+    suite: 8 at once, ten times in a row, each time into a new folder)."""
+    for r in range(rounds):
+        folder = tmp_path / f"round{r}"
+        folder.mkdir()
+        procs = [launch(*QUICK, f"seed={i}", f"hydra.run.dir=run{i}", cwd=folder) for i in range(n)]
+        outs = [p.communicate(timeout=300) for p in procs]
+        for p, (_, err) in zip(procs, outs):
+            assert p.returncode == 0, err[-2000:]
+            assert "tracking unavailable" not in err and "not tracked" not in err, (r, err[-2000:])
+        db = folder / "outputs" / "mlflow.db"
+        assert not any(t.startswith("_alembic_tmp_") for t in tables(db))
+        assert sorted(s for s, _ in runs(db)) == ["FINISHED"] * n, r
+        for i in range(n):
+            assert json.loads((folder / f"run{i}" / "summary.json").read_text())["mlflow_run_id"]
 
 
 def test_a_half_created_store_is_created_again_and_one_with_runs_refused(tmp_path):
