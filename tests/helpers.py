@@ -197,3 +197,34 @@ def check_sweep(res: subprocess.CompletedProcess, cwd: Path, uri: str, jobs: int
 
 
 
+
+
+def artifact_paths(client, run_id: str, path: str | None = None) -> list[str]:
+    """Every artifact file of a run (its folders walked)."""
+    out = []
+    for item in client.list_artifacts(run_id, path):
+        out += artifact_paths(client, run_id, item.path) if item.is_dir else [item.path]
+    return out
+
+
+def fetch_artifact(url: str, run_id: str, path: str) -> bytes:
+    """An artifact as the MLflow UI fetches it (the server's get-artifact endpoint): its bytes, HTTP 200."""
+    import urllib.parse
+    import urllib.request
+
+    query = urllib.parse.urlencode({"path": path, "run_uuid": run_id})
+    with urllib.request.urlopen(f"{url}/get-artifact?{query}", timeout=30) as reply:
+        assert reply.status == 200, (path, reply.status)
+        return reply.read()
+
+
+def check_artifact(path: str, body: bytes) -> None:
+    """A PNG decodes, a JSON parses."""
+    import io
+
+    if path.endswith(".png"):
+        import matplotlib.image
+
+        assert matplotlib.image.imread(io.BytesIO(body), format="png").size > 0, path
+    elif path.endswith(".json"):
+        json.loads(body)

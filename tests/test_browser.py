@@ -13,7 +13,17 @@ from pathlib import Path
 
 import pytest
 
-from helpers import ROOT, check_sweep, children, cli, parent_of, wait_for
+from helpers import (
+    ROOT,
+    artifact_paths,
+    check_artifact,
+    check_sweep,
+    children,
+    cli,
+    fetch_artifact,
+    parent_of,
+    wait_for,
+)
 
 # (one sweep, one page; on the xdist worker of the session's tracking server, which tests/test_cluster.py shares)
 pytestmark = [pytest.mark.cli, pytest.mark.browser, pytest.mark.xdist_group("server")]
@@ -129,33 +139,10 @@ def _open(page, url: str) -> None:
     page.reload()
 
 
-def _artifacts(client, run_id: str, path: str | None = None) -> list[str]:
-    out = []
-    for item in client.list_artifacts(run_id, path):
-        out += _artifacts(client, run_id, item.path) if item.is_dir else [item.path]
-    return out
-
-
-def _fetch(url: str, run_id: str, path: str) -> bytes:
-    """An artifact as the UI fetches it (the tracking server's get-artifact endpoint)."""
-    import urllib.parse
-    import urllib.request
-
-    query = urllib.parse.urlencode({"path": path, "run_uuid": run_id})
-    with urllib.request.urlopen(f"{url}/get-artifact?{query}", timeout=30) as reply:
-        assert reply.status == 200, (path, reply.status)
-        return reply.read()
-
-
 def test_every_artifact_of_a_job_and_of_the_parent_opens(ui, page):
     """Through the server as the UI reads them: every artifact of a job and of the sweep's parent
     answers 200, each PNG decodes, each JSON parses; in the browser, a job's figure and the parent's
     sweep figure render and a summary.json shows its text."""
-    import io
-    import json
-
-    import matplotlib.image
-
     url, sweep_dir, *_ = ui
     parent = parent_of(url, sweep_dir)
     client, jobs = children(url, parent.info.run_id)
@@ -163,15 +150,11 @@ def test_every_artifact_of_a_job_and_of_the_parent_opens(ui, page):
     exp = parent.info.experiment_id
     for run_id, expected in ((job.info.run_id, {"summary.json", "controller.json", "experiment.csv"}),
                              (parent.info.run_id, {"summary.md", "summary.csv", "sweep.json", "sweep.png"})):
-        paths = _artifacts(client, run_id)
+        paths = artifact_paths(client, run_id)
         assert expected <= set(paths) and any(p.endswith(".png") for p in paths), paths
         for path in paths:
-            body = _fetch(url, run_id, path)
-            if path.endswith(".png"):
-                assert matplotlib.image.imread(io.BytesIO(body), format="png").size > 0, path
-            elif path.endswith(".json"):
-                json.loads(body)
-    figure = next(p for p in _artifacts(client, job.info.run_id) if p.endswith(".png"))
+            check_artifact(path, fetch_artifact(url, run_id, path))
+    figure = next(p for p in artifact_paths(client, job.info.run_id) if p.endswith(".png"))
     for run_id, path in ((job.info.run_id, figure), (parent.info.run_id, "sweep.png")):
         _open(page, f"{url}/#/experiments/{exp}/runs/{run_id}/artifactPath/{path}")
         image = page.locator("img[src*='get-artifact'], img[src^='blob:']").first

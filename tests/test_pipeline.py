@@ -441,6 +441,11 @@ def test_report_finds_the_latest_sweep_of_its_kind_a_sweep_by_its_folder_and_ref
     assert runs_frame(uri, sweep=str(folders["table1"]))["metrics.J"].tolist() == [1.0]
     with pytest.raises(SystemExit, match="no sweep in the store has vtiger jobs"):
         runs_frame(uri, sweep="latest", kind="vtiger")
+    capsys.readouterr()
+    assert main(["--uri", uri, "--sweep", str(folders["table1"]), "--metrics", "J"]) == 0
+    assert capsys.readouterr().out.splitlines()[:3] == ["| runs | verdicts | J |", "|---|---|---|", "| 1 | -×1 | 1 |"]
+    with pytest.raises(SystemExit, match="error: --metrics: no metric J_nope in the runs"):
+        main(["--uri", uri, "--metrics", "J_nope"])
     empty = tmp_path / "multirun" / "empty"
     empty.mkdir()
     with pytest.raises(SystemExit, match=f"error: no finished runs in the sweep {empty} to report"):

@@ -4,6 +4,7 @@ descriptions and provenance (the browser itself: tests/test_browser.py)."""
 from __future__ import annotations
 
 import itertools
+import os
 
 import pytest
 from mlflow.tracking import MlflowClient
@@ -149,3 +150,52 @@ def test_the_links_open_the_ui_the_user_runs(run, capsys):
     assert runs_url("sqlite:///x.db", "1", "tags.a = 'b'", order_by="J") == (
         "http://127.0.0.1:5000/#/experiments/1/runs?workflowType=machine_learning&searchFilter=tags.a%20%3D%20%27b%27"
         "&orderByKey=metrics.%60J%60&orderByAsc=true")
+
+
+@pytest.mark.slow
+@pytest.mark.cli
+def test_mlflow_ui_on_the_embedded_store_serves_every_artifact(tmp_path):
+    """The printed ``mlflow ui`` command on the default store: every artifact of a sweep's job, of
+    its parent and of a recorded run answers 200 through the UI's endpoint; PNGs decode, JSON parses."""
+    import shutil
+    import signal
+    import subprocess
+    import sys
+
+    from helpers import ROOT, artifact_paths, check_artifact, cli, fetch_artifact, free_port, parent_of, wait_for
+
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    res = cli("pipeline", "-m", "plant=g1", "method=vrft,frit", "data.duration=20", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    res = cli("pipeline", "plant=recorded", "plant.path=examples/g1_step.csv", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    uri = store_uri(tmp_path / "outputs")
+    port = free_port()
+    ui = subprocess.Popen([sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--port", str(port)],
+                          cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        import urllib.request
+
+        def up() -> bool:
+            try:
+                return urllib.request.urlopen(url + "/health", timeout=1).status == 200
+            except OSError:
+                return False
+
+        assert wait_for(up, 120, 0.5), "mlflow ui did not start"
+        client = MlflowClient(uri)
+        (sweep_dir,) = list(tmp_path.glob("outputs/multirun/*/*"))
+        parent = parent_of(uri, sweep_dir)
+        runs = client.search_runs([parent.info.experiment_id])
+        recorded = [r for r in runs if r.data.tags.get("choice.plant") == "recorded"]
+        job = next(r for r in runs if r.data.tags.get("mlflow.parentRunId") == parent.info.run_id)
+        assert len(recorded) == 1
+        for run in (job, parent, recorded[0]):
+            paths = artifact_paths(client, run.info.run_id)
+            assert any(p.endswith(".png") for p in paths) and any(p.endswith(".json") for p in paths), paths
+            for path in paths:
+                check_artifact(path, fetch_artifact(url, run.info.run_id, path))
+    finally:
+        os.killpg(ui.pid, signal.SIGTERM)
+        ui.wait(timeout=30)

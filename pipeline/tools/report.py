@@ -176,11 +176,12 @@ def _numeric_if_possible(col: pd.Series) -> pd.Series:
     return values if values.notna().all() else col
 
 
-def table(df: pd.DataFrame, by: Sequence[str] | None = None, stat: str = "mean", everything: bool = False
-          ) -> pd.DataFrame:
+def table(df: pd.DataFrame, by: Sequence[str] | None = None, stat: str = "mean", everything: bool = False,
+          metrics: Sequence[str] | None = None) -> pd.DataFrame:
     """Group runs by choice tags; ``stat`` (mean, median, std, min or max) of the headline metrics and
     the tuned parameters (``everything``: of every metric) over each group's runs that are not
-    unstable, the run count and the verdicts. The spread of a seed sweep is ``stat="std"``."""
+    unstable, the run count and the verdicts. The spread of a seed sweep is ``stat="std"``;
+    ``metrics`` names the columns to show instead (``virtual_error_max``, ``gain.KP``, …)."""
     if stat not in STATS:
         raise SystemExit(f"error: --stat: unknown statistic {stat!r}; choose {', '.join(STATS)}")
     if df.empty:
@@ -197,9 +198,16 @@ def table(df: pd.DataFrame, by: Sequence[str] | None = None, stat: str = "mean",
     values = df[metric_cols].apply(pd.to_numeric, errors="coerce")
     values.columns = [c[len("metrics."):] for c in metric_cols]
     values = values.dropna(axis=1, how="all")
-    if not everything:
+    if metrics:
+        unknown = [m for m in metrics if m not in values.columns]
+        if unknown:
+            raise SystemExit(f"error: --metrics: no metric {', '.join(unknown)} in the runs (they have "
+                             f"{', '.join(sorted(values.columns)[:40])})")
+        values = values[list(metrics)]
+    elif not everything:
         values = values[[c for c in values.columns if c in HEADLINE or c.startswith("gain.")]]
-    values = values[ordered_columns(values.columns)]
+    if not metrics:
+        values = values[ordered_columns(values.columns)]
     verdicts = df["tags.verdict"].fillna("-") if "tags.verdict" in df else pd.Series("-", index=df.index)
     if "status" in df:  # (with --include-failed: a killed, failed or running run is that, never a result)
         verdicts = verdicts.where(df["status"] == "FINISHED", df["status"].str.lower())
@@ -235,6 +243,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--by", nargs="*", help="choice groups to group by (default: those that vary)")
     ap.add_argument("--stat", default="mean", choices=STATS, help="statistic per group of runs (default: mean)")
     ap.add_argument("--all", action="store_true", help="every metric, not only J, J0, step figures and margins")
+    ap.add_argument("--metrics", nargs="+", help="only these metrics, in this order (e.g. virtual_error_max gain.KP)")
     ap.add_argument("--include-failed", action="store_true", help="include failed and running runs")
     ap.add_argument("--csv", type=Path, help="write the table to this CSV file (a bare name: into outputs/)")
     ap.add_argument("--ui", action="store_true",
@@ -258,7 +267,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise SystemExit(f"error: unknown layout {args.layout!r}; choose runs or {', '.join(LAYOUTS)}")
         tables = LAYOUTS[args.layout](df)
     else:
-        tables = (table(df, args.by, args.stat, everything=args.all),)
+        tables = (table(df, args.by, args.stat, everything=args.all, metrics=args.metrics),)
     for i, out in enumerate(tables):
         if args.csv:
             path = output_path(args.csv if i == 0 else args.csv.with_name(f"{args.csv.stem}_{i + 1}{args.csv.suffix}"))
