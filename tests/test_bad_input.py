@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from helpers import cli
+from helpers import ROOT, cli
 
 
 def failed(run, *overrides, match: str, capsys):
@@ -377,8 +377,36 @@ def test_online_method_on_recorded_data(run, capsys):
 @pytest.mark.cli
 def test_cli_unknown_option_and_one_line_error(tmp_path):
     res = cli("pipeline", "plant=g42", cwd=tmp_path)
-    assert res.returncode != 0
-    assert "plant" in res.stderr and "g42" in res.stderr
+    assert res.returncode == 1
+    options = ", ".join(sorted(p.stem for p in (ROOT / "conf" / "plant").glob("*.yaml")))
+    assert res.stderr.strip().splitlines()[-1] == (f"error: plant=g42: no such option of plant (did you mean plant=g4?); "
+                                                   f"its options are {options}")
+
+
+@pytest.mark.parametrize("typed, said", [
+    ("plant.nosie_std=0.1", "error: plant.nosie_std: not a key of plant: did you mean plant.noise_std? (a new key is "
+                            "+plant.nosie_std=...)"),
+    ("method.filtr=none", "error: method.filtr: not a key of method: did you mean method.filter? (a new key is "
+                          "+method.filtr=...)"),
+    ("method=vrtf", "error: method=vrtf: no such option of method (did you mean method=vrft?); its options are "),
+])
+def test_a_misspelt_key_or_option_names_the_closest_in_one_line(monkeypatch, capsys, typed, said):
+    """As ``python -m pipeline plant=g1 <typo>`` runs (its entry point, in this process): one line, exit 1,
+    the closest key or option named, not Hydra's hint to append a new key."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    from pipeline.__main__ import run
+
+    monkeypatch.setattr("sys.argv", ["pipeline", "plant=g1", typed])
+    capsys.readouterr()
+    try:
+        with pytest.raises(SystemExit) as exc:
+            run()
+    finally:
+        GlobalHydra.instance().clear()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exc.value.code == 1 and len(err) == 1 and err[0].startswith(said), err
+    assert "HYDRA_FULL_ERROR" not in __import__("os").environ
     # (that a bad value is one `error:` line at the console, exit 1: tests/test_reliability.py runs such CLIs)
 
 
