@@ -137,10 +137,10 @@ def _closest_key(key: str, args: list[str]) -> str | None:
     """The key of the composed config closest to ``key`` in its node (and the node's constructor's
     settings, for a group whose YAML leaves some at their defaults)."""
     import difflib
-    import inspect
 
     from omegaconf import OmegaConf
 
+    from pipeline.config.compose import settings_of
     from pipeline.config.context import compose_config
 
     parent, _, leaf = key.rpartition(".")
@@ -153,10 +153,7 @@ def _closest_key(key: str, args: list[str]) -> str | None:
     known = [str(k) for k in node if k != "_target_"]
     target = node.get("_target_")
     if isinstance(target, str):
-        from hydra.utils import get_object
-
-        with contextlib.suppress(Exception):
-            known += [p for p in inspect.signature(get_object(target)).parameters if p not in known and p != "self"]
+        known += [p for p in settings_of(target) or () if p not in known]
     close = difflib.get_close_matches(leaf, known, n=1)
     return f"{parent}.{close[0]}" if close else None
 

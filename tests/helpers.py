@@ -76,6 +76,25 @@ class Runner:
         return MlflowClient(store_uri(self.store)).get_run(run_id)
 
 
+def entry_point(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
+    """``python -m pipeline <args>`` through its entry point (``pipeline.__main__.run``) in this
+    process, for a command that ends before any job runs (``--help``, a composition error):
+    (exit code, stdout, stderr)."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    from pipeline.__main__ import run
+
+    monkeypatch.setattr("sys.argv", ["pipeline", *args])
+    capsys.readouterr()
+    try:
+        with pytest.raises(SystemExit) as exc:
+            run()
+    finally:
+        GlobalHydra.instance().clear()
+    out = capsys.readouterr()
+    return int(exc.value.code or 0), out.out, out.err
+
+
 def store_uri(root: Path) -> str:
     """The tracking URI of the embedded store under ``root``."""
     from pipeline.config.schema import TrackingSettings

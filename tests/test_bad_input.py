@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from helpers import ROOT, cli
@@ -393,20 +395,12 @@ def test_cli_unknown_option_and_one_line_error(tmp_path):
 def test_a_misspelt_key_or_option_names_the_closest_in_one_line(monkeypatch, capsys, typed, said):
     """As ``python -m pipeline plant=g1 <typo>`` runs (its entry point, in this process): one line, exit 1,
     the closest key or option named, not Hydra's hint to append a new key."""
-    from hydra.core.global_hydra import GlobalHydra
+    from helpers import entry_point
 
-    from pipeline.__main__ import run
-
-    monkeypatch.setattr("sys.argv", ["pipeline", "plant=g1", typed])
-    capsys.readouterr()
-    try:
-        with pytest.raises(SystemExit) as exc:
-            run()
-    finally:
-        GlobalHydra.instance().clear()
-    err = capsys.readouterr().err.strip().splitlines()
-    assert exc.value.code == 1 and len(err) == 1 and err[0].startswith(said), err
-    assert "HYDRA_FULL_ERROR" not in __import__("os").environ
+    code, _, err = entry_point(monkeypatch, capsys, "plant=g1", typed)
+    err = err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and err[0].startswith(said), err
+    assert "HYDRA_FULL_ERROR" not in os.environ
     # (that a bad value is one `error:` line at the console, exit 1: tests/test_reliability.py runs such CLIs)
 
 

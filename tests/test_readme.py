@@ -168,20 +168,11 @@ def test_help_is_the_projects_and_its_examples_compose(monkeypatch, capsys):
     """``python -m pipeline --help`` (as the README shows it; the entry point ``python -m pipeline``
     runs, in this process): what the tool does, every group with its options, and five examples,
     each of which composes."""
-    from hydra.core.global_hydra import GlobalHydra
-
-    from pipeline.__main__ import run
+    from helpers import entry_point
 
     assert HELP == [["python", "-m", "pipeline", "--help"]]
-    monkeypatch.setattr("sys.argv", ["pipeline", "--help"])
-    capsys.readouterr()
-    try:
-        with pytest.raises(SystemExit) as exc:
-            run()
-    finally:
-        GlobalHydra.instance().clear()
-    out = capsys.readouterr().out
-    assert exc.value.code == 0 and out.startswith("ddtune: tune a controller"), out[:500]
+    code, out, _ = entry_point(monkeypatch, capsys, "--help")
+    assert code == 0 and out.startswith("ddtune: tune a controller"), out[:500]
     for group in ("plant", "method", "data", "controller", "optimiser", "experiment", "case"):
         options = sorted(p.stem for p in (ROOT / "conf" / group).glob("*.yaml"))
         assert f"\n{group}: {', '.join(options)}\n" in out, group

@@ -110,24 +110,33 @@ def instantiate_group(cfg: DictConfig, group: str, **kwargs: Any) -> Any:
         raise err.within(group) from None
 
 
+def settings_of(target: str) -> list[str] | None:
+    """The keyword settings the class or function ``target`` (a ``_target_`` path) takes (None:
+    it cannot be found)."""
+    import inspect
+
+    from hydra.utils import get_object
+
+    try:
+        params = inspect.signature(get_object(target)).parameters.values()
+    except (ValueError, TypeError, ImportError, AttributeError):
+        return None
+    return [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self"]
+
+
 def _unknown_setting(err: TypeError, target: str, group: str) -> ConfigError | None:
     """A constructor's ``unexpected keyword argument 'x'`` as the key a user wrote, the settings the
     group takes and the closest one (``plant.nosie_std: ... did you mean noise_std?``)."""
     import difflib
-    import inspect
     import re
-
-    from hydra.utils import get_object
 
     found = re.search(r"unexpected keyword argument '([^']+)'", str(err))
     if not found:
         return None
     key = found.group(1)
-    try:
-        params = inspect.signature(get_object(target)).parameters.values()
-    except (ValueError, TypeError, ImportError, AttributeError):
+    known = settings_of(target)
+    if known is None:
         return None
-    known = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self"]
     close = difflib.get_close_matches(key, known, n=1)
     hint = f": did you mean {group}.{close[0]}?" if close else ""
     return ConfigError(f"{group}.{key}", f"not a setting of {target.rpartition('.')[2]} ({group}); its settings are "

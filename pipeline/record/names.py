@@ -126,15 +126,15 @@ def parent_description(command: str, axes: Mapping[str, list[str]], size: int, f
     return "\n".join([*lines, table])[:60000]
 
 
-def sweep_metrics(rows: list[Mapping[str, Any]], metric: str = "J") -> dict[str, float]:
-    """The parent's metrics: the best ``metric`` and its mean per method over the sweep's ranked jobs
-    (``best_J``, ``mean_J.vrft``; ``best_J_track`` for a sweep without a reference model)."""
-    js = [(r.get("method"), r.get(metric)) for r in rows if r.get(metric) is not None]
-    if not js:
+def sweep_metrics(values: Sequence[tuple[str, float]], metric: str = "J") -> dict[str, float]:
+    """The parent's metrics from (method, ``metric``) of the sweep's ranked jobs: the best, and the
+    mean per method (a job without a method counts in the best only): ``best_J``, ``mean_J.vrft``;
+    ``best_J_track`` for a sweep without a reference model."""
+    if not values:
         return {}
-    out = {f"best_{metric}": rounded(min(j for _, j in js))}
-    for method in sorted({m for m, _ in js if m}):
-        vals = [j for m, j in js if m == method]
+    out = {f"best_{metric}": rounded(min(v for _, v in values))}
+    for method in sorted({m for m, _ in values if m}):
+        vals = [v for m, v in values if m == method]
         out[f"mean_{metric}.{method}"] = rounded(sum(vals) / len(vals))
     return out
 

@@ -23,6 +23,22 @@ LABELS = {"vrft": "VRFT", "mvrft": "M-VRFT", "mvrft_d": "M-VRFT-D", "vrft_d": "V
           "frit_d": "FRIT-D", "frit_ls": "FRIT-LS"}
 
 
+def _column(df: pd.DataFrame, name: str) -> pd.Series:
+    return df[name] if name in df else pd.Series(None, index=df.index, dtype=object)
+
+
+#: The jobs each layout shows (``--sweep latest`` with a layout is the latest sweep of such jobs)
+#: and the preset that runs them.
+KINDS = {"table1": lambda df: _column(df, "tags.choice.case").notna(),
+         "vtiger": lambda df: _column(df, "tags.choice.method") == "vtiger"}
+PRESETS = {"table1": "table1", "vtiger": "vtiger_g1_g9"}
+
+
+def hint(kind: str) -> str:
+    """How to get the runs a layout shows."""
+    return f"run `python -m pipeline -m experiment={PRESETS[kind]}`"
+
+
 def _case_number(v) -> int:
     s = str(v)
     return int(s[4:]) if s.startswith("case") else int(float(s))
@@ -31,8 +47,8 @@ def _case_number(v) -> int:
 def table1(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(performance table, gains table) from the runs of a Table-1 sweep."""
     if df.empty or "tags.choice.case" not in df:
-        raise SystemExit("error: no runs with a case choice: run `python -m pipeline -m experiment=table1` first")
-    df = df[df["tags.choice.case"].notna()].copy()
+        raise SystemExit(f"error: no runs with a case choice: {hint('table1')} first")
+    df = df[KINDS["table1"](df)].copy()
     df["case_no"] = df["tags.choice.case"].map(_case_number)
     df["label"] = df["tags.choice.method"].map(lambda m: LABELS.get(m, m))
     cases = sorted(df["case_no"].unique())
@@ -72,8 +88,8 @@ def vtiger(df: pd.DataFrame) -> tuple[pd.DataFrame]:
     """Per plant: the ZN loop's figures (virtual, from the data), V-Tiger's virtual and true figures,
     the gains and the true margins (the V-Tiger paper, section 3)."""
     if df.empty:
-        raise SystemExit("error: no runs: run `python -m pipeline -m experiment=vtiger_g1_g9` first")
-    df = df[df["tags.choice.method"] == "vtiger"]
+        raise SystemExit(f"error: no runs: {hint('vtiger')} first")
+    df = df[KINDS["vtiger"](df)]
     cols = {
         "ZN overshoot %": "metrics.initial_virtual_overshoot_pct",
         "ZN settling s": "metrics.initial_virtual_settling_time_s",
@@ -92,13 +108,3 @@ def vtiger(df: pd.DataFrame) -> tuple[pd.DataFrame]:
 
 LAYOUTS = {"table1": table1, "vtiger": vtiger}
 
-
-def _column(df: pd.DataFrame, name: str) -> pd.Series:
-    return df[name] if name in df else pd.Series(None, index=df.index, dtype=object)
-
-
-#: The jobs each layout can show (``--sweep latest`` is the latest sweep of such jobs).
-KINDS = {"table1": lambda df: _column(df, "tags.choice.case").notna(),
-         "vtiger": lambda df: _column(df, "tags.choice.method") == "vtiger"}
-KIND_HINT = {"table1": "run `python -m pipeline -m experiment=table1`",
-             "vtiger": "run `python -m pipeline -m experiment=vtiger_g1_g9`"}

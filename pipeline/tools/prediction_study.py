@@ -322,18 +322,15 @@ def study(family: str = "g", plants=None, kinds=None, seeds=range(10), predictor
     if jobs > 1:
         from joblib import Parallel, delayed
 
-        parts = []
-        for part in Parallel(n_jobs=jobs, return_as="generator")(delayed(run_case)(*c) for c in cases):
-            parts.append(part)
-            if progress:
-                progress.step()
+        results = Parallel(n_jobs=jobs, return_as="generator")(delayed(run_case)(*c) for c in cases)
     else:
-        parts = []
-        for c in cases:
-            parts.append(run_case(*c))
-            if progress:
-                progress.step()
-    return pd.DataFrame([r for part in parts for r in part])
+        results = (run_case(*c) for c in cases)
+    rows = []
+    for part in results:  # (in the cases' order, as each is done)
+        rows += part
+        if progress:
+            progress.step()
+    return pd.DataFrame(rows)
 
 
 def main(argv: list[str] | None = None) -> None:

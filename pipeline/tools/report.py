@@ -26,7 +26,7 @@ from pipeline.config.schema import TrackingSettings
 from pipeline.record.console import markdown_table
 from pipeline.record.links import runs_url
 from pipeline.tools import output_path
-from pipeline.tools.paper_tables import KIND_HINT, KINDS, LAYOUTS
+from pipeline.tools.paper_tables import KINDS, LAYOUTS, hint
 from pipeline.tracking.store import (
     DEFAULT_EXPERIMENT,
     bound_http_retries,
@@ -131,7 +131,7 @@ def _latest_sweep(df: pd.DataFrame, is_parent: pd.Series, status: str | None, ki
     if kind in KINDS:
         shown = df.loc[in_sweep & ~is_parent & KINDS[kind](df), "tags.sweep.dir"]
         if shown.empty:
-            raise SystemExit(f"error: --sweep latest: no sweep in the store has {kind} jobs ({KIND_HINT[kind]})")
+            raise SystemExit(f"error: --sweep latest: no sweep in the store has {kind} jobs ({hint(kind)})")
         in_sweep &= df["tags.sweep.dir"].isin(set(shown))
     started = df[in_sweep].groupby("tags.sweep.dir")["start_time"].min()
     latest = started.idxmax()
@@ -204,9 +204,9 @@ def table(df: pd.DataFrame, by: Sequence[str] | None = None, stat: str = "mean",
             raise SystemExit(f"error: --metrics: no metric {', '.join(unknown)} in the runs (they have "
                              f"{', '.join(sorted(values.columns)[:40])})")
         values = values[list(metrics)]
-    elif not everything:
-        values = values[[c for c in values.columns if c in HEADLINE or c.startswith("gain.")]]
-    if not metrics:
+    else:
+        if not everything:
+            values = values[[c for c in values.columns if c in HEADLINE or c.startswith("gain.")]]
         values = values[ordered_columns(values.columns)]
     verdicts = df["tags.verdict"].fillna("-") if "tags.verdict" in df else pd.Series("-", index=df.index)
     if "status" in df:  # (with --include-failed: a killed, failed or running run is that, never a result)

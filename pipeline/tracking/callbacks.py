@@ -37,14 +37,13 @@ from pipeline.record.links import run_url, runs_url, serve_port
 from pipeline.tracking.store import client, prepare, process_tags
 from pipeline.tracking.sweep import (
     JobOutcome,
-    best_job,
+    Outcome,
     figure,
-    rank_metric,
+    outcome,
+    ranked,
     sweep_failures,
     sweep_jobs,
     sweep_table,
-    verdict_counts,
-    winners,
     write_outcome,
 )
 
@@ -176,19 +175,19 @@ class PipelineCallback(Callback):
         os.environ[PARENT_ENV] = self._parent
         log.info("MLflow parent run %s for the sweep", self._parent)
 
-    def _results(self, jobs: list[JobOutcome], ui_url: str | None) -> tuple[str | None, list[str]]:
-        """(the figure the jobs are ranked on, one line per group winner and one for the best job),
-        each with the link to its run where it was tracked."""
-        metric = rank_metric(jobs)
+    def _results(self, result: Outcome, ui_url: str | None) -> list[str]:
+        """One line per group winner and one for the best job, each with the link to its run where
+        it was tracked."""
+        metric = result.metric
         if metric is None:
-            return None, []
+            return []
 
         def link(job: JobOutcome) -> str:
             run = (job.doc or {}).get("mlflow_run_id")
             return f" {run_url(self._uri, self._exp, run, ui_url)}" if run and self._uri and self._exp else ""
 
         lines = []
-        for w in winners(jobs, self._axes, metric):
+        for w in result.winners:
             mean = f"mean of {w.jobs} jobs" if w.jobs > 1 else "1 job"
             if len(w.scores) > 1:
                 ranking = ", ".join(f"{m} {v:.4g}" for m, v in w.scores.items())
@@ -197,25 +196,24 @@ class PipelineCallback(Callback):
                 against = f", initially {w.initial:.4g}" if w.initial is not None else ""
                 head = f"{w.group}: {w.label} {metric} {w.value:.4g} ({mean}{against})"
             lines.append(f"{head}, best job {w.job.name}{link(w.job)}")
-        best = best_job(jobs, metric)
+        best = result.best
         if best is not None and len(lines) != 1:
             lines.append(f"best {metric} {figure(best, metric):.4g}: job {best.name}{link(best)}")
-        return metric, lines
+        return lines
 
     def _close_parent(self, jobs: list[JobOutcome], failures: list[tuple[str, str]], table: str, sweep_dir: Path,
                       expected: int | None, metric: str | None, results: list[str]) -> None:
         assert self._uri is not None and self._parent is not None
         store = client(self._uri)
-        rows = [{"method": (j.doc or {}).get("method"),
-                 metric: ((j.doc or {}).get("metrics") or {}).get(metric)} for j in jobs
-                if metric and j.doc and j.doc.get("status") == "ok" and j.doc.get("verdict") != "unstable"]
+        values = [((j.doc or {}).get("method") or "", v) for j in jobs
+                  if metric and ranked(j) and (v := figure(j, metric)) is not None]
         store.set_tag(self._parent, "sweep.failed_jobs", str(len(failures)))
         if metric:
             store.set_tag(self._parent, "sweep.ranked_on", metric)
         store.set_tag(self._parent, "mlflow.note.content",
                       names.parent_description(self._command, self._axes, expected or len(jobs), failures, table,
                                                results))
-        for key, value in (names.sweep_metrics(rows, metric) if metric else {}).items():
+        for key, value in (names.sweep_metrics(values, metric) if metric else {}).items():
             store.log_metric(self._parent, key, value)
         for name in ("summary.csv", "summary.md", "sweep.json", "sweep.png"):
             if (sweep_dir / name).exists():
@@ -236,16 +234,16 @@ class PipelineCallback(Callback):
         except Exception as err:  # noqa: BLE001 - the table is a convenience; the summaries are safe
             log.warning("no sweep table: %s", one_line(err))
         failures = sweep_failures(jobs, spec.failing, expected)
-        metric, results = self._results(jobs, ui_url)
+        axes = self._axes or spec.axes or {}
+        result = outcome(jobs, axes)
+        metric, results = result.metric, self._results(result, ui_url)
         for line in results:
             print(line, flush=True)
         try:
-            write_outcome(sweep_dir, jobs, self._axes or spec.axes or {}, metric,
-                          draw=config.get("plots", True) is True)
+            write_outcome(sweep_dir, jobs, axes, result, draw=config.get("plots", True) is True)
         except Exception as err:  # noqa: BLE001 - a convenience beside the table; the summaries are safe
             log.warning("no sweep.json / sweep.png: %s", one_line(err))
-        counts = verdict_counts(jobs)
-        print(f"{len(jobs)} job(s): " + ", ".join(f"{n} {v}" for v, n in counts.items())
+        print(f"{len(jobs)} job(s): " + ", ".join(f"{n} {v}" for v, n in result.verdicts.items())
               + (f"; the table in {sweep_dir / 'summary.md'} and summary.csv" if table else f"; in {sweep_dir}"),
               flush=True)
         if self._parent and self._uri:

@@ -148,8 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     if (db := db_path(backend)) is not None:
         db.parent.mkdir(parents=True, exist_ok=True)
-        if not (db.exists() and db.stat().st_size):
-            seed(db)  # (a copy of the kept empty store: MLflow would migrate a new one for seconds)
+        seed(db)  # (a new one: a copy of the kept empty store, which MLflow would migrate for seconds)
     artifacts.mkdir(parents=True, exist_ok=True)
     root.mkdir(parents=True, exist_ok=True)
     env = {**os.environ}

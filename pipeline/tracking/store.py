@@ -178,7 +178,7 @@ def ensure_experiment(uri: str, name: str, artifact_root: str | None) -> str:
         fresh = False
         if db is not None:
             check_store(db)
-            fresh = not (db.exists() and db.stat().st_size) and not seed(db)
+            fresh = not seed(db)
         store = client(uri)
         try:
             exp = store.get_experiment_by_name(name)
@@ -212,27 +212,38 @@ def template_path() -> Path:
 
 
 def seed(db: Path) -> bool:
-    """Start a new SQLite store (embedded, or a tracking server's) as a copy of the kept empty one
-    (MLflow migrates a new one for 1.5–6 s; a copy takes milliseconds); False when there is none or
-    it is unusable."""
+    """Whether the SQLite store ``db`` (embedded, or a tracking server's) is there without a
+    migration: one that exists, or a new one started as a copy of the kept empty one (MLflow
+    migrates a new store for 1.5–6 s; a copy takes milliseconds). False: MLflow has to create it
+    (there is no kept store, or it is damaged: then it is removed, and made again from this one)."""
     import sqlite3
 
+    if db.exists() and db.stat().st_size:
+        return True
     template = template_path()
     try:
-        with contextlib.closing(sqlite3.connect(f"file:{template}?mode=ro", uri=True)) as con:
-            tables = {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
-            if not {"alembic_version", "experiments", "runs"} <= tables or any(t.startswith("_alembic_tmp_")
-                                                                           for t in tables):
-                raise sqlite3.DatabaseError("not a complete MLflow store")
-            with contextlib.closing(sqlite3.connect(db)) as new:
-                con.backup(new)
-    except (OSError, sqlite3.Error) as err:
-        log.debug("new store %s not seeded from %s: %s", db, template, err)
-        with contextlib.suppress(OSError):
-            if template.exists():
-                template.unlink()  # (damaged: the next new store makes it again)
-            db.unlink()
+        source = sqlite3.connect(f"file:{template}?mode=ro", uri=True)
+    except sqlite3.Error:  # (none kept yet)
         return False
+    with contextlib.closing(source):
+        try:
+            tables = {r[0] for r in source.execute("select name from sqlite_master where type='table'")}
+        except sqlite3.Error:
+            tables = set()
+        if not {"alembic_version", "experiments", "runs"} <= tables or any(t.startswith("_alembic_tmp_")
+                                                                       for t in tables):
+            log.debug("the kept empty store %s is damaged: removed", template)
+            with contextlib.suppress(OSError):
+                template.unlink()
+            return False
+        try:
+            with contextlib.closing(sqlite3.connect(db)) as new:
+                source.backup(new)
+        except (OSError, sqlite3.Error) as err:
+            log.debug("new store %s not copied from %s: %s", db, template, err)
+            with contextlib.suppress(OSError):
+                db.unlink()
+            return False
     return True
 
 

@@ -161,7 +161,7 @@ def figure(job: JobOutcome, metric: str) -> float | None:
     return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
 
 
-def _ranked(job: JobOutcome) -> bool:
+def ranked(job: JobOutcome) -> bool:
     """A finished job whose figures describe a loop that settles (an unstable one's J is meaningless)."""
     return job.doc is not None and job.doc.get("status") == "ok" and job.doc.get("verdict") != "unstable"
 
@@ -170,9 +170,9 @@ def rank_metric(jobs: Iterable[JobOutcome]) -> str | None:
     """The figure a sweep's jobs are ranked on: ``J`` (against the reference model) where every
     ranked job has it, else ``J_track`` (Σ(y − r)², which every method has: V-Tiger's sweeps); None
     when no job can be ranked."""
-    ranked = [j for j in jobs if _ranked(j)]
+    shown = [j for j in jobs if ranked(j)]
     for metric in ("J", "J_track"):
-        if ranked and all(figure(j, metric) is not None for j in ranked):
+        if shown and all(figure(j, metric) is not None for j in shown):
             return metric
     return None
 
@@ -230,7 +230,7 @@ def winners(jobs: Iterable[JobOutcome], axes: Iterable[str], metric: str) -> lis
     keys = [k for k in axes if k not in ("method", "seed")]
     groups: dict[str, dict[str, list[JobOutcome]]] = {}
     for job in jobs:
-        if not _ranked(job) or figure(job, metric) is None:
+        if not ranked(job) or figure(job, metric) is None:
             continue
         values = _values(job)
         group = ",".join(f"{k}={values.get(k)}" for k in keys) or "all jobs"
@@ -249,8 +249,8 @@ def winners(jobs: Iterable[JobOutcome], axes: Iterable[str], metric: str) -> lis
 
 def best_job(jobs: Iterable[JobOutcome], metric: str) -> JobOutcome | None:
     """The finished, non-diverging job with the lowest ``metric``."""
-    ranked = [j for j in jobs if _ranked(j) and figure(j, metric) is not None]
-    return min(ranked, key=lambda j: figure(j, metric) or 0.0) if ranked else None
+    shown = [j for j in jobs if ranked(j) and figure(j, metric) is not None]
+    return min(shown, key=lambda j: figure(j, metric) or 0.0) if shown else None
 
 
 def verdict_counts(jobs: Iterable[JobOutcome]) -> dict[str, int]:
@@ -262,31 +262,45 @@ def verdict_counts(jobs: Iterable[JobOutcome]) -> dict[str, int]:
     return dict(counts)
 
 
-def write_outcome(sweep_dir: Path, jobs: list[JobOutcome], axes: dict[str, list[str]], metric: str | None,
+@dataclass(frozen=True)
+class Outcome:
+    """What a sweep's jobs add up to: the figure they are ranked on (None: no job can be ranked),
+    the winner of each group, the best job and the count per verdict."""
+
+    metric: str | None
+    winners: list[Winner]
+    best: JobOutcome | None
+    verdicts: dict[str, int]
+
+
+def outcome(jobs: list[JobOutcome], axes: Iterable[str]) -> Outcome:
+    """The sweep's :class:`Outcome` over its swept keys ``axes``."""
+    metric = rank_metric(jobs)
+    return Outcome(metric, winners(jobs, axes, metric) if metric else [], best_job(jobs, metric) if metric else None,
+                   verdict_counts(jobs))
+
+
+def write_outcome(sweep_dir: Path, jobs: list[JobOutcome], axes: dict[str, list[str]], result: Outcome,
                   draw: bool = True) -> None:
     """``sweep.json`` (the figure the jobs are ranked on, the winner of each group with every
     method's score, the best job, the count per verdict) and, with ``draw``, ``sweep.png`` (every
     job's figure, lowest first) in the sweep folder."""
     from pipeline.record.artifacts import write_json
 
-    found = winners(jobs, axes, metric) if metric else []
-    best = best_job(jobs, metric) if metric else None
+    metric = result.metric
 
-    def job_ref(job: JobOutcome) -> dict[str, Any]:
+    def job_ref(job: JobOutcome) -> dict[str, Any]:  # (called only when the jobs are ranked on a metric)
         return {"job": job.name, "mlflow_run_id": (job.doc or {}).get("mlflow_run_id"),
-                metric or "value": figure_of(job)}
-
-    def figure_of(job: JobOutcome) -> float | None:
-        return figure(job, metric) if metric else None
+                str(metric): figure(job, str(metric))}
 
     write_json(sweep_dir / "sweep.json", {
-        "ranked_on": metric, "axes": axes, "verdicts": verdict_counts(jobs),
-        "winners": [{"group": w.group, "method": w.label, metric or "value": w.value, "initial": w.initial,
-                     "scores": w.scores, **job_ref(w.job)} for w in found],
-        "best": job_ref(best) if best else None})
+        "ranked_on": metric, "axes": axes, "verdicts": result.verdicts,
+        "winners": [{"group": w.group, "method": w.label, str(metric): w.value, "initial": w.initial,
+                     "scores": w.scores, **job_ref(w.job)} for w in result.winners],
+        "best": job_ref(result.best) if result.best else None})
     if draw and metric:
         from pipeline.record.plots import plot_sweep
 
-        rows = [(j.name, v, str((j.doc or {}).get("verdict"))) for j in jobs if _ranked(j)
+        rows = [(j.name, v, str((j.doc or {}).get("verdict"))) for j in jobs if ranked(j)
                 and (v := figure(j, metric)) is not None]
         plot_sweep(sweep_dir / "sweep.png", rows, metric)
