@@ -154,32 +154,33 @@ class OnlineTuner:
 
     def step(self, r: float, y: float) -> float:
         """One sample: update the gains from y(k) and the past inputs, then return u(k)."""
-        a = self.alpha
         theta = self.theta
         n = len(theta)
-        if not self.frozen:
+        frozen = self.frozen
+        if not frozen:
             # (8) uses θ̂(k−1): the estimate before this sample's update
-            prev = self._theta_hat_prev
+            a, prev, nonnegative = self.alpha, self._theta_hat_prev, self.nonnegative
             for i in range(n):
                 v = (1 - a) * theta[i] + a * prev[i]
-                theta[i] = v if (v > 0.0 or not self.nonnegative) else 0.0
-        two_dof = self.feedback_gain is not None
-        if two_dof:
-            xi = [f(y) for f in self._xi_steps]  # (9): ξ = ψ(z) y
-        else:
-            w = self._one_minus_m.step(y)
-            xi = [f(w) for f in self._xi_steps]  # (2): ξ = φ(z)(1 − M) y
-        d = self._m_u.output  # (3): M is strictly proper, d(k) needs u up to k−1 only
-        if not self.frozen:
-            self._theta_hat_prev = list(self.rls.update(xi, d))  # (5)–(7)
+                theta[i] = v if (v > 0.0 or not nonnegative) else 0.0
+        feedback_gain = self.feedback_gain
+        m_u = self._m_u
+        if not frozen:  # (frozen gains need no regressor)
+            if feedback_gain is not None:
+                xi = [f(y) for f in self._xi_steps]  # (9): ξ = ψ(z) y
+            else:
+                w = self._one_minus_m.step(y)
+                xi = [f(w) for f in self._xi_steps]  # (2): ξ = φ(z)(1 − M) y
+            d = m_u.z[0] if m_u.z else 0.0  # (3): M is strictly proper, d(k) needs u up to k−1 only
+            self._theta_hat_prev = self.rls.update(xi, d).copy()  # (5)–(7)
         e_steps = self._e_steps
-        if two_dof:
+        if feedback_gain is not None:
             y_d = self._m_r.output  # M r(k), strictly proper
             self._m_r.step(r)
             ff = 0.0
             for i in range(n):
                 ff += theta[i] * e_steps[i](r)  # C_ff(θ) r = θᵀψ(z) r
-            u_c = ff + self.feedback_gain * (y_d - y)  # + C_fb (M r − y)
+            u_c = ff + feedback_gain * (y_d - y)  # + C_fb (M r − y)
         else:
             e = r - y
             u_c = 0.0
@@ -188,9 +189,10 @@ class OnlineTuner:
         u_reg = u_c
         if self.regressor_a:
             u_reg = float(np.sign(u_c) * max(abs(u_c) - self.regressor_a, 0.0))
-        self._m_u.step(u_reg)
+        m_u.step(u_reg)
         self.history.append(theta.copy())
-        return self._comp(u_c) if self._comp else u_c
+        comp = self._comp
+        return comp(u_c) if comp else u_c
 
 
 def period_sse(t: np.ndarray, y: np.ndarray, y_target: np.ndarray, period_s: float) -> np.ndarray:

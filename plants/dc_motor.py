@@ -33,6 +33,8 @@ overshoots by about 7 % and settles (2 %) in about 0.5 s.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from methods.core import checks
@@ -75,7 +77,7 @@ class DCMotor(Plant):
         # motor (electrical and mechanical lags) followed by the F/V ripple filter, sampled exactly
         den = np.polymul(np.polymul([tau_elec, 1.0], [tau_mech, 1.0]), [tau_fv, 1.0])
         a, b, c, _ = sample_state_space(realise(np.array([self.gain]), den), self.sample_time, "zoh")
-        self._a, self._b, self._c = (np.asarray(m, dtype=float) for m in (a, b[:, 0], c[0]))
+        self._a, self._b, self._c = (np.ascontiguousarray(m, dtype=float) for m in (a, b[:, 0], c[0]))
         model = discretise(np.array([self.gain]), den, self.sample_time, "zoh")
         if input_delay:
             model = DiscreteTF(b=np.concatenate([np.zeros(input_delay), model.b]), a=model.a, ts=model.ts)
@@ -101,6 +103,20 @@ class DCMotor(Plant):
         self._x = np.zeros(self._a.shape[0])
         self._pending = [0.0] * self.input_delay
         self._rng = np.random.default_rng(self.seed if seed is None else seed)
+
+    kernel = "dc_motor"
+
+    def kernel_spec(self, n: int) -> dict[str, Any]:
+        """The parameters of :meth:`output` and :meth:`apply` for the compiled loop
+        (:mod:`pipeline.stages.compiled`), in its order, after :meth:`reset`: the noise of ``n``
+        samples drawn now from the plant's stream, as ``output`` would draw it sample by sample."""
+        lo, hi = self.input_limits
+        return {"a": self._a, "b": self._b, "c": self._c, "lo": float(lo), "hi": float(hi),
+                "input_quantum": float(self.input_quantum or 0.0), "adc_quantum": float(self.adc_quantum or 0.0),
+                "adc_range": float(self.adc_range), "friction": float(self.friction_v),
+                "noise_std": float(self.noise_std),
+                "noise": self._rng.standard_normal(n) if self.noise_std else np.zeros(max(n, 1)),
+                "delay": int(self.input_delay)}
 
     def true_output(self) -> float:
         """The F/V converter's output (rpm), before its noise and the ADC."""

@@ -239,18 +239,30 @@ class UltrasonicMotor(Plant):
         return u
 
     def apply(self, u: float) -> float:
-        ua = self.actuate(float(u))
+        # (actuate() and loaded() inlined, the settings read once: this runs every sample)
+        lim, quantum = self.input_limit, self.input_quantum
+        ua = min(max(float(u), -lim), lim)
+        if quantum:
+            ua = quantum * round(ua / quantum)
         if self.input_delay:
-            self._pending.append(ua)
-            u_now = self._pending.pop(0)
+            pending = self._pending
+            pending.append(ua)
+            u_now = pending.pop(0)
         else:
             u_now = ua
         t = self._k * self.sample_time
-        loaded = self.loaded(t)
-        phase = math.sin(2 * math.pi * self._theta / self.ripple_period_deg)
+        loaded = self.load
+        if self.load_schedule:
+            loaded = False
+            for on, off in self.load_schedule:
+                if on <= t < off:
+                    loaded = True
+                    break
+        theta, v = self._theta, self._v
+        phase = math.sin(2 * math.pi * theta / self.ripple_period_deg)
         ripple = 1.0 + self.friction_ripple * phase
         extra = self.load_dead_zone if loaded else 0.0
-        if self.stiction and abs(self._v) < self.stick_speed:
+        if self.stiction and abs(v) < self.stick_speed:
             ripple *= 1.0 + self.stiction  # breaking away from rest needs more than keeping moving
         if u_now > 0:
             drive = max(u_now - (self.dead_zone_pos + extra) * ripple, 0.0)
@@ -258,14 +270,15 @@ class UltrasonicMotor(Plant):
             drive = min(u_now + (self.dead_zone_neg + extra) * ripple, 0.0)
         v_ss = self.speed_gain * (self.load_speed_gain if loaded else 1.0) * drive
         if self.speed_ripple:
-            v_ss *= 1.0 + self.speed_ripple * math.cos(2 * math.pi * self._theta / self.ripple_period_deg)
+            v_ss *= 1.0 + self.speed_ripple * math.cos(2 * math.pi * theta / self.ripple_period_deg)
         if self.speed_limit:
             v_ss = self.speed_limit * math.tanh(v_ss / self.speed_limit)
         # exact ZOH solution of T v' = v_ss − v over one sample, and of θ' = v
-        dv = self._v - v_ss
-        self._theta += v_ss * self.sample_time + dv * self.time_constant * (1.0 - self._alpha)
-        self._v = v_ss + dv * self._alpha
+        dv = v - v_ss
+        alpha = self._alpha
+        self._theta = theta = theta + (v_ss * self.sample_time + dv * self.time_constant * (1.0 - alpha))
+        self._v = v_ss + dv * alpha
         if self._coupling is not None:
-            self._coupling.step(self._theta)
+            self._coupling.step(theta)
         self._k += 1
         return ua

@@ -4,7 +4,9 @@ Inside one sample: measure y(k), compute u(k), apply u(k). The controller is a l
 :class:`~methods.base.LoopController` (u = C_r r − C_y y, C_r = C_y for a 1-DOF loop on e = r − y,
 then an optional compensator) or an online method's per-sample :class:`~methods.base.Tuner`. A 1-DOF
 loop of a linear plant with no actuator or sensor nonlinearity is one closed-loop state-space
-system, simulated exactly and vectorised over samples; every other loop is stepped sample by sample.
+system, simulated exactly and vectorised over samples; every other loop is stepped sample by sample,
+compiled for the USM and the DC motor where numba is installed (:mod:`pipeline.stages.compiled`,
+the same numbers), in Python otherwise.
 """
 
 from __future__ import annotations
@@ -46,6 +48,12 @@ def closed_loop(plant: Plant, controller: LoopController | DiscreteTF, r: np.nda
         y, u = _linear_loop(plant, lc.feedback, r, noise)
         plant.reset(seed)
         return LoopData(r=r, u=u, y=y, y_true=y - noise)
+    from pipeline.stages.compiled import loop_compiled
+
+    fast_nonlinear = loop_compiled(plant, lc, r, seed)
+    if fast_nonlinear is not None:
+        u, y, y_true = fast_nonlinear
+        return LoopData(r=r, u=u, y=y, y_true=y_true)
     plant.reset(seed)
     ctrl = FilterState(lc.feedback)
     ref = None if lc.reference is None else FilterState(lc.reference)
@@ -108,6 +116,11 @@ def _linear_loop(plant, controller: DiscreteTF, r: np.ndarray, noise: np.ndarray
 
 def open_loop(plant: Plant, u: np.ndarray, seed: int | None = None) -> LoopData:
     """Apply ``u`` to ``plant`` in open loop (the reference column holds ``u`` too)."""
+    from pipeline.stages.compiled import loop_compiled
+
+    fast = loop_compiled(plant, None, np.asarray(u, dtype=float), seed)
+    if fast is not None:
+        return LoopData(r=np.asarray(u, dtype=float), u=fast[0], y=fast[1])
     ua, y = plant.simulate_open_loop(np.asarray(u, dtype=float), seed)
     return LoopData(r=np.asarray(u, dtype=float), u=ua, y=y)
 

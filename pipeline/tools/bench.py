@@ -20,6 +20,10 @@ Figures:
 * the online FRIT-RLS run of the 1-DOF preset, compiled (numba, target ≥ 1000× real time) and in
   Python (target ≥ 100×), with their SSE (equal);
 
+* the closed loop of the USM (Table 1's 20 s sinusoid at 1 kHz, the compensated PID) and of the DC
+  motor (one 10 s step at 100 Hz, the Ziegler–Nichols PID), compiled (numba) and in Python, with
+  the largest difference between them (zero);
+
 * the data-based prediction's time beside the run's tune + validate time (target ≤ 20 %), for a
   periodic, a parametric and a virtual-response prediction.
 
@@ -44,8 +48,6 @@ from pathlib import Path
 
 from methods.core.controllers import pid
 from methods.core.experiment import Experiment
-from methods.core.seeds import Streams
-from methods.frit_rls import FRITRLS
 from methods.mvrft import ModifiedVRFTD
 from methods.optim.cmaes import CMAES
 from methods.optim.least_squares import LeastSquares
@@ -55,13 +57,13 @@ from methods.vtiger.method import VTiger
 from pipeline import config
 from pipeline.config.compose import make_controller
 from pipeline.config.context import config_dir
-from pipeline.data.sources import Square
 from pipeline.stages.acquire import acquire
 from pipeline.stages.loop import closed_loop
 from pipeline.stages.prediction import predict
 from pipeline.stages.prefilter import prefilter
-from pipeline.stages.tune import tune_offline, tune_online
+from pipeline.stages.tune import tune_offline
 from pipeline.stages.validate import validate
+from pipeline.tools.bench_loops import frit_rls_online, nonlinear_loops
 from plants.linear import LinearPlant
 from plants.usm import UltrasonicMotor
 
@@ -171,34 +173,6 @@ def vtiger_nine() -> list[tuple[str, str, str]]:
         worst = max(worst, (f"g{i}", dt), key=lambda w: w[1])
     return [("V-Tiger, nine tune stages G1–G9 (100 s data, PSO 40 × 60)", f"{total:.1f} s (slowest {worst[0]}: "
              f"{worst[1]:.2f} s)", "≤ 3 s (naive prototype: 16.6 s per plant)")]
-
-
-def frit_rls_online() -> list[tuple[str, str, str]]:
-    """Wall time of the 80 s, 1 kHz online FRIT-RLS run of the 1-DOF preset (USM, load 28–48 s),
-    compiled (numba, the ``fast`` extra) and in Python, with the SSE of both."""
-    import os
-    from unittest import mock
-
-    import numpy as np
-
-    from pipeline.stages.compiled import ENV, available
-
-    rows = []
-    for label, value in (("compiled", "auto"), ("Python", "0")):
-        with mock.patch.dict(os.environ, {ENV: value}):  # (the user's own setting back afterwards)
-            if label == "compiled" and not available():
-                rows.append(("FRIT-RLS online, compiled", "numba is not installed (pip install -e '.[fast]')", ""))
-                continue
-            plant = UltrasonicMotor(load_schedule=[[28.0, 48.0]])
-            c = pid(1e-3, form="filtered", tau=0.1)
-            method = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, compensator_a=20.0)
-            _, res = tune_online(method, plant, Square(amplitude=4.5, period=5.0, duration=80.0), c,
-                                 np.array([1.0, 1.0, 0.1]), Streams(0))
-        dt = res.metrics["online_time_s"]  # (the online loop; the frozen-gains loop beside it is timed apart)
-        rows.append((f"FRIT-RLS online, 80 s at 1 kHz (1-DOF, USM), {label}",
-                     f"{dt:.3f} s ({80 / dt:.0f}× real time), SSE {res.metrics['J_online']:.6g}",
-                     "≥ 1000× real time" if label == "compiled" else "≥ 100× real time"))
-    return rows
 
 
 def _cpu(cmd: list[str], cwd: Path) -> float:
@@ -338,7 +312,8 @@ def launcher_overhead(jobs: int = 200, workers: int = 2, only: Sequence[str] | N
 
 #: What each benchmark costs on a 2-core machine, roughly (stated before it runs).
 DURATION = {"vrft": "10 s", "end_to_end": "30 s", "single_run": "1 min", "mvrft_d": "1 min", "table1": "3 min",
-            "vtiger": "1 min", "frit_rls": "20 s", "prediction": "30 s",
+            "vtiger": "1 min", "frit_rls": "20 s", "loops": "10 s",
+            "prediction": "30 s",
             "launchers": "15-25 min (200 jobs on 3 launchers)"}
 
 BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
@@ -349,6 +324,7 @@ BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("table1", table1_sweep, True),
     ("vtiger", vtiger_nine, False),
     ("frit_rls", frit_rls_online, False),
+    ("loops", nonlinear_loops, False),
     ("prediction", prediction_cost, False),
     ("launchers", launcher_overhead, True),
 ]
