@@ -20,6 +20,7 @@ nav:
       - M-VRFT-D and Table 1: methods/mvrft.md
       - FRIT and FRIT-RLS: methods/frit.md
       - V-Tiger: methods/vtiger.md
+      - Multivariable VRFT: methods/mimo.md
   - Verdicts: verdicts.md
   - Predictions: prediction.md
   - Sweeps and clusters: sweeps.md

@@ -1,0 +1,118 @@
+"""Multivariable VRFT: the VRFT of Campi, Lecchini and Savaresi (2002) for n × n loops, as the pyvrft
+package (Eckhard and Boeira) designs it.
+
+From one open- or closed-loop experiment of an n × n plant, with a diagonal reference model
+M = diag(M₁ … Mₙ) and a diagonal data filter L = diag(L₁ … Lₙ), the virtual references
+r̄ⱼ = Mⱼ⁻¹ yⱼ give the virtual errors ēⱼ = r̄ⱼ − yⱼ, and θ minimises
+
+    J_V(θ) = Σᵢ Σ_k (Lᵢ uᵢ(k) − Lᵢ Σⱼ Cᵢⱼ(z, θᵢⱼ) ēⱼ(k))²,
+
+linear in θ for Cᵢⱼ = Σ θᵢⱼ,ₗ βₗ: one least-squares problem per plant input i, over the
+elements of the controller's row i (only Cᵢᵢ for a decentralised controller). With L diagonal the
+rows decouple, and the stacked problem pyvrft solves is these n problems side by side.
+
+The virtual references are on one time grid: with dⱼ the relative degree of Mⱼ and D = max dⱼ,
+r̄ⱼ is known on k = −dⱼ … N − 1 − dⱼ (:class:`~methods.core.reference.ReferenceModel`), and every
+signal is put on k = −D … N − 1 − D, the plant at rest before time 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from methods.core.errors import ConfigError, DataError
+from methods.core.mimo import MIMOController, MIMOExperiment
+from methods.core.problem import check_excitation
+from methods.core.reference import ReferenceModel
+from methods.core.transfer import DiscreteTF
+
+#: The data filters: ``m1m`` Lᵢ = Mᵢ(1 − Mᵢ), ``none`` Lᵢ = 1.
+FILTERS = ("m1m", "none")
+
+
+class MultivariableVRFT:
+    """Multivariable VRFT by least squares (see the module doc).
+
+    Parameters
+    ----------
+    reference_models : sequence of DiscreteTF
+        M₁ … Mₙ, the diagonal of M (stable, with stable inverses).
+    filter : {"m1m", "none"}
+        The data filter L.
+    """
+
+    name = "vrft"
+
+    def __init__(self, reference_models: Sequence[DiscreteTF], filter: str = "m1m"):
+        if filter not in FILTERS:
+            raise ConfigError("method.filter", f"multivariable VRFT takes {' or '.join(FILTERS)}, got {filter!r}")
+        self.models = tuple(ReferenceModel(m, key=f"method.reference_model[{i}]")
+                            for i, m in enumerate(reference_models))
+        for m in self.models:
+            m.check_invertible()
+        self.filter = filter
+
+    def filters(self) -> tuple[DiscreteTF | None, ...]:
+        """L₁ … Lₙ (None: no filter)."""
+        return tuple(m.tf * m.tf.one_minus() if self.filter == "m1m" else None for m in self.models)
+
+    def virtual_errors(self, y: np.ndarray) -> tuple[np.ndarray, int]:
+        """ē (N, n) on the common grid k = −D … N − 1 − D, and D."""
+        n_samples, n = y.shape
+        if n != len(self.models):
+            raise DataError("data", f"{n} outputs for {len(self.models)} reference models")
+        big_d = max(m.delay for m in self.models)
+        out = np.empty_like(y, dtype=float)
+        for j, m in enumerate(self.models):
+            shift = big_d - m.delay
+            r_bar = m.virtual_reference(y[:, j])
+            r_bar = np.concatenate([np.zeros(shift), r_bar[: n_samples - shift]])
+            out[:, j] = r_bar - on_grid(y[:, j], big_d)
+        return out, big_d
+
+    def rows(self, data: MIMOExperiment, controller: MIMOController) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The regression of each plant input i: (Φᵢ, Lᵢ uᵢ), Φᵢ's columns Lᵢ βₗ ēⱼ over row i's elements."""
+        if controller.n != data.channels:
+            raise ConfigError("controller", f"a {controller.n} × {controller.n} controller for a plant with "
+                                            f"{data.channels} inputs and outputs")
+        e_bar, big_d = self.virtual_errors(np.asarray(data.y, dtype=float))
+        out = []
+        for i, (row, lf) in enumerate(zip(controller.elements, self.filters(), strict=True)):
+            cols = [c.regressors(e_bar[:, j]) for j, c in enumerate(row) if c is not None]
+            if not cols:
+                raise ConfigError("controller", f"row {i + 1} of the controller has no element")
+            phi = np.concatenate(cols, axis=1)
+            target = on_grid(np.asarray(data.u[:, i], dtype=float), big_d)
+            if lf is not None:
+                phi, target = lf.filter(phi, axis=0), lf.filter(target)
+            out.append((phi, target))
+        return out
+
+    def tune(self, data: MIMOExperiment, controller: MIMOController) -> np.ndarray:
+        """θ in the controller's order (row by row, pyvrft's), one least-squares problem per input."""
+        names = controller.names
+        theta, at = [], 0
+        for phi, target in self.rows(data, controller):
+            width = phi.shape[1]
+            check_excitation(phi, list(names[at:at + width]), data_key=data.meta.get("source", "data"))
+            theta.append(np.linalg.lstsq(phi, target, rcond=None)[0])
+            at += width
+        return np.concatenate(theta)
+
+    def cost(self, data: MIMOExperiment, controller: MIMOController, theta: np.ndarray) -> float:
+        """J_V(θ) / N."""
+        parts = []
+        at = 0
+        for phi, target in self.rows(data, controller):
+            width = phi.shape[1]
+            parts.append(target - phi @ theta[at:at + width])
+            at += width
+        res = np.concatenate(parts)
+        return float(res @ res) / data.n
+
+
+def on_grid(x: np.ndarray, big_d: int) -> np.ndarray:
+    """``x`` on the grid k = −D … N − 1 − D: D zeros (rest before time 0), then x(0 … N − 1 − D)."""
+    return np.concatenate([np.zeros(big_d), x[: x.size - big_d]])

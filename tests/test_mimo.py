@@ -1,0 +1,187 @@
+"""Multivariable VRFT: the plants, agreement with pyvrft, exact recovery, and diagonal against full PI."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from methods.core.controllers import pid
+from methods.core.errors import ConfigError
+from methods.core.mimo import MIMOController, MIMOExperiment, TransferMatrix
+from methods.core.mimo_loop import loop_figures, loop_poles, simulate_loop, step_matrix
+from methods.core.transfer import DiscreteTF, FilterState
+from methods.vrft_mimo import MultivariableVRFT
+from plants.mimo import quadruple_tank, tank_time_constants, wood_berry
+
+
+def first_order(pole: float, ts: float, delay: int = 1) -> DiscreteTF:
+    """(1 − p) z^{-delay} / (1 − p z⁻¹): unit DC gain."""
+    return DiscreteTF(np.concatenate([np.zeros(delay), [1 - pole]]), np.array([1.0, -pole]), ts)
+
+
+def open_loop_experiment(plant, n: int, seed: int, hold: int = 5) -> MIMOExperiment:
+    """Uncorrelated random steps held ``hold`` samples on each input (independent streams)."""
+    streams = np.random.SeedSequence(seed).spawn(plant.n)
+    u = np.column_stack([np.repeat(np.random.default_rng(s).choice([-1.0, 1.0], n // hold + 1), hold)[:n]
+                         for s in streams])
+    y = plant.open_loop(u, seed)
+    return MIMOExperiment(plant.sample_time, r=u.copy(), u=u, y=y, meta={"loop": "open"})
+
+
+# -- the plants ----------------------------------------------------------------------------------
+def test_quadruple_tank_has_the_papers_time_constants_and_relative_gains():
+    """Johansson (2000): T = 62, 90, 23, 30 s at P₋ and 63, 91, 39, 56 s at P₊; the steady-state
+    relative gain λ₁₁ = γ₁γ₂/(γ₁ + γ₂ − 1) is 1.4 at P₋ and −0.64 at P₊ (read off the assembled G)."""
+    np.testing.assert_allclose(tank_time_constants((12.4, 12.7, 1.8, 1.4)), [62, 90, 23, 30], atol=1.0)
+    np.testing.assert_allclose(tank_time_constants((12.6, 13.0, 4.8, 4.9)), [63, 91, 39, 56], atol=1.0)
+    for phase, rga in (("minimum", 1.4), ("nonminimum", -0.64)):
+        k = quadruple_tank(phase).linear_model().dcgain()
+        assert k[0, 0] * k[1, 1] / (k[0, 0] * k[1, 1] - k[0, 1] * k[1, 0]) == pytest.approx(rga, abs=0.01)
+    with pytest.raises(ConfigError, match="plant.phase"):
+        quadruple_tank("sideways")
+
+
+def test_wood_berry_elements_have_their_delays_and_gains():
+    g = wood_berry().linear_model()
+    assert g.delays() == [[2, 4], [8, 4]]  # (the dead times in minutes, plus the ZOH's sample)
+    np.testing.assert_allclose(g.dcgain(), [[12.8, -18.9], [6.6, -19.4]], rtol=1e-9)
+
+
+def test_transfer_matrix_errors_name_the_element():
+    with pytest.raises(ConfigError, match=r"plant.tf\[1\]\[0\].delay_s: must be a non-negative multiple"):
+        TransferMatrix.from_config([[{"num": [1], "den": [1, 1]}, 0], [{"num": [1], "den": [1, 1], "delay_s": 0.5}, 0]],
+                                   ts=1.0)
+    with pytest.raises(ConfigError, match="rows of different lengths"):
+        TransferMatrix.from_config([[{"num": [1], "den": [1, 1]}, 0], [0]], ts=1.0)
+
+
+def test_each_output_has_its_own_noise_stream():
+    plant = wood_berry(noise_std=[0.1, 0.2], seed=4)
+    noise = plant.noise(5000)
+    assert np.std(noise[:, 0]) == pytest.approx(0.1, rel=0.05) and np.std(noise[:, 1]) == pytest.approx(0.2, rel=0.05)
+    assert abs(np.corrcoef(noise.T)[0, 1]) < 0.05
+    np.testing.assert_array_equal(noise, plant.noise(5000))
+
+
+# -- agreement with pyvrft -------------------------------------------------------------------------
+def _pyvrft_theta(data, controller, models, filtered=True):
+    vrft = pytest.importorskip("vrft")
+    ts = data.ts
+    sc = lambda tf: signal.TransferFunction(tf.num_z, tf.den_z, dt=ts)
+    n = len(models)
+    td = [[sc(models[i]) if i == j else 0 for j in range(n)] for i in range(n)]
+    lf = [[sc(models[i] * models[i].one_minus()) if i == j else 0 for j in range(n)] for i in range(n)]
+    if not filtered:
+        lf = [[sc(DiscreteTF.gain(1.0, ts)) if i == j else 0 for j in range(n)] for i in range(n)]
+    cs = [[[] if c is None else [[sc(b)] for b in c.basis] for c in row] for row in controller.elements]
+    return vrft.design(data.u, data.y, data.y, td, cs, lf).ravel()
+
+
+@pytest.mark.parametrize("plant_name", ["wood_berry", "quadruple_tank"])
+@pytest.mark.parametrize("full", [False, True])
+def test_gains_equal_pyvrft_design(plant_name, full):
+    """The tool's own experiments on both plants, diagonal and full PI: θ equals pyvrft's
+    vrft.design with the same M, L = M(1 − M) and basis (relative error ≤ 1e-6).
+
+    Noise-free, the plant's delay gives y(0) = 0, so r̄ before time 0 is zero and pyvrft's
+    dropping it loses nothing; with measurement noise y(0) ≠ 0 and the two differ by that one
+    sample's term (a relative 1e-3 here)."""
+    runs = {}
+    for noise in (0.0, 1.0):
+        plant = wood_berry(noise_std=0.05 * noise) if plant_name == "wood_berry" else \
+            quadruple_tank(noise_std=0.01 * noise)
+        ts = plant.sample_time
+        data = open_loop_experiment(plant, 1500 if plant_name == "wood_berry" else 3000, seed=2,
+                                    hold=5 if plant_name == "wood_berry" else 30)
+        models = [first_order(0.8, ts), first_order(0.85, ts)] if plant_name == "wood_berry" else \
+            [first_order(0.97, ts), first_order(0.98, ts)]
+        controller = MIMOController.of(pid(ts, terms="PI"), 2, full=full)
+        runs[noise] = (MultivariableVRFT(models).tune(data, controller), _pyvrft_theta(data, controller, models))
+    ours, theirs = runs[0.0]
+    assert ours.size == (8 if full else 4)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-9 * np.abs(theirs).max())
+    ours, theirs = runs[1.0]
+    np.testing.assert_allclose(ours, theirs, rtol=1e-3, atol=1e-4 * np.abs(theirs).max())
+
+
+# -- exact recovery --------------------------------------------------------------------------------
+def test_noise_free_data_of_a_full_pi_that_matches_m_recovers_its_gains():
+    """A plant built so that the loop with a full 2 × 2 PI C₀ equals M = diag(M₁, M₂) exactly
+    (G = M(I − M)⁻¹C₀⁻¹): VRFT on its noise-free open-loop data returns C₀'s gains to 1e-8."""
+    ts = 1.0
+    c = MIMOController.of(pid(ts, terms="PI"), 2, full=True)
+    theta0 = np.array([0.8, 0.3, 0.2, 0.05, -0.1, -0.04, 0.6, 0.25])
+    c0 = c.matrix(theta0)
+    poles = (0.7, 0.6)
+    models = [first_order(p, ts) for p in poles]
+    # C₀ = N/(1 − z⁻¹) element by element (a common denominator), so C₀⁻¹ = (1 − z⁻¹) adj(N)/det N and
+    # G_ij = (1 − p_i) z⁻¹ adj(N)_ij / det N
+    nums = [[np.polymul(el.b, [1.0]) for el in row] for row in c0.rows]
+    assert all(np.allclose(el.a, [1.0, -1.0]) for row in c0.rows for el in row)
+    det = np.polysub(np.polymul(nums[0][0][::-1], nums[1][1][::-1]), np.polymul(nums[0][1][::-1], nums[1][0][::-1]))[::-1]
+    adj = [[nums[1][1], -nums[0][1]], [-nums[1][0], nums[0][0]]]
+    rows = tuple(tuple(DiscreteTF(np.concatenate([[0.0], (1 - poles[i]) * adj[i][j]]), det, ts) for j in range(2))
+                 for i in range(2))
+    g = TransferMatrix(rows, ts)
+    assert all(el.is_stable() for row in rows for el in row)
+    rng = np.random.default_rng(0)
+    u = np.repeat(rng.normal(size=(60, 2)), 10, axis=0)
+    data = MIMOExperiment(ts, r=u, u=u, y=g.filter(u))
+    theta = MultivariableVRFT(models).tune(data, c)
+    np.testing.assert_allclose(theta, theta0, rtol=1e-8, atol=1e-10)
+    # and the loop with C₀ is M: a step on r₁ gives M₁'s step on y₁ and nothing on y₂
+    y = step_matrix(g, c0, 40)
+    np.testing.assert_allclose(y[:, 0, 0], models[0].filter(np.ones(40)), atol=1e-9)
+    np.testing.assert_allclose(y[:, 1, 0], 0.0, atol=1e-9)
+
+
+# -- diagonal against full on Wood–Berry ------------------------------------------------------------
+def _independent_loop(g: TransferMatrix, c: TransferMatrix, r: np.ndarray) -> np.ndarray:
+    """y of the loop stepped sample by sample through each element's own filter (no state space)."""
+    n = g.shape[0]
+    gf = [[FilterState(el) for el in row] for row in g.rows]
+    cf = [[None if el is None else FilterState(el) for el in row] for row in c.rows]
+    y = np.zeros_like(r)
+    x_out = [[0.0] * n for _ in range(n)]  # each plant element's output, due to its state (strictly proper)
+    for k in range(r.shape[0]):
+        y[k] = [sum(gf[i][j].output for j in range(n)) for i in range(n)]
+        e = r[k] - y[k]
+        u = [sum(cf[i][j].step(e[j]) for j in range(n) if cf[i][j] is not None) for i in range(n)]
+        for i in range(n):
+            for j in range(n):
+                x_out[i][j] = gf[i][j].step(u[j])
+    return y
+
+
+def test_full_pi_beats_diagonal_pi_on_coupling_and_both_are_stable_on_wood_berry():
+    plant = wood_berry(noise_std=0.02, seed=1)
+    ts = plant.sample_time
+    data = open_loop_experiment(plant, 2000, seed=3, hold=8)
+    models = [first_order(0.85, ts, delay=2), first_order(0.85, ts, delay=4)]
+    g = plant.linear_model()
+    figures, loops = {}, {}
+    for full in (False, True):
+        c = MIMOController.of(pid(ts, terms="PI"), 2, full=full)
+        loops[full] = c.matrix(MultivariableVRFT(models).tune(data, c))
+        figures[full] = loop_figures(g, loops[full], 300)
+        assert figures[full]["closed_loop_stable"] == 1.0 and np.max(np.abs(loop_poles(g, loops[full]))) < 1
+        r = np.zeros((300, 2))
+        r[:, 0] = 1.0
+        y_state_space, _ = simulate_loop(g, loops[full], r)
+        y_independent = _independent_loop(g, loops[full], r)
+        np.testing.assert_allclose(y_state_space, y_independent, atol=1e-9)
+        assert abs(y_independent[-1, 0] - 1.0) < 0.02 and abs(y_independent[-1, 1]) < 0.02  # (settled on r)
+    assert figures[True]["coupling"] < 0.7 * figures[False]["coupling"], (figures[True], figures[False])
+    for key in ("gain_margin_db_1", "phase_margin_deg_1", "overshoot_pct_1", "settling_time_s_2", "min_sv_i_plus_l"):
+        assert key in figures[True] and np.isfinite(figures[True][key])
+
+
+def test_the_docs_example_runs_and_prints_what_the_page_shows(capsys):
+    """docs/methods/mimo.md's Python block, run as shown: its output is the page's text block."""
+    import re
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "methods" / "mimo.md").read_text()
+    code = re.search(r"```python\n(.*?)```", page, re.S).group(1)
+    shown = re.search(r"```python\n.*?```\n\nprints\n\n```text\n(.*?)```", page, re.S).group(1)
+    exec(compile(code, "docs/methods/mimo.md", "exec"), {})
+    assert capsys.readouterr().out == shown
