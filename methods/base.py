@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from methods.core.controllers import LinearController
-from methods.core.errors import DataError
+from methods.core.errors import ConfigError, DataError
 from methods.core.experiment import Experiment
 from methods.core.problem import Problem
 from methods.core.reference import ReferenceModel
@@ -67,6 +67,13 @@ class Method:
         from methods.predict import predict_loop
 
         return predict_loop(data, result, predictor, seed, theta0, target=target)
+
+    def multivariable(self, reference_models: Callable[[Any], tuple[DiscreteTF, ...]]) -> Any:
+        """This method for an n × n plant, its M resolved per output by ``reference_models(spec)``
+        (the pipeline's ``auto``); refused here: a method is single-input single-output unless it
+        says otherwise (VRFT: :class:`methods.vrft_mimo.MultivariableVRFT`)."""
+        raise ConfigError("method", f"{self.name} tunes single-input single-output loops; a multivariable plant "
+                                    "takes method=vrft (multivariable VRFT)")
 
 
 class ReferenceModelMixin:

@@ -219,3 +219,18 @@ class VRFT(ReferenceModelMixin, OfflineMethod):
 
     def result(self, problem, solution) -> TuningResult:
         return self.tuned(problem, solution, metrics={"J_V": solution.cost})
+
+    def multivariable(self, reference_models) -> Any:
+        """The multivariable VRFT (:class:`methods.vrft_mimo.MultivariableVRFT`) with this method's
+        filter and M (one per output, from ``reference_models(self.reference_model)``)."""
+        from methods.vrft_mimo import FILTERS, MultivariableVRFT
+
+        if self.instrument != "none":
+            raise ConfigError("method.instrument", "instruments are not offered for a multivariable plant yet: "
+                                                   "use method.instrument=none")
+        if self.bounds is not None:
+            raise ConfigError("method.bounds", "bounds are not offered for a multivariable plant yet")
+        if not (isinstance(self.filter, str) and self.filter in FILTERS):
+            raise ConfigError("method.filter", f"a multivariable plant takes {' or '.join(FILTERS)}, "
+                                               f"got {self.filter!r}")
+        return MultivariableVRFT(reference_models(self.reference_model), filter=self.filter)

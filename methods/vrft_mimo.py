@@ -54,6 +54,11 @@ class MultivariableVRFT:
             m.check_invertible()
         self.filter = filter
 
+    @property
+    def models_tf(self) -> tuple[DiscreteTF, ...]:
+        """M₁ … Mₙ."""
+        return tuple(m.tf for m in self.models)
+
     def filters(self) -> tuple[DiscreteTF | None, ...]:
         """L₁ … Lₙ (None: no filter)."""
         return tuple(m.tf * m.tf.one_minus() if self.filter == "m1m" else None for m in self.models)

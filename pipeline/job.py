@@ -38,7 +38,7 @@ from pipeline.record.console import job_line, run_summary
 from pipeline.record.links import ui_link
 from pipeline.stages.execute import execute
 from pipeline.stages.state import JobState
-from pipeline.stages.verdict import Verdict, judge
+from pipeline.stages.verdict import Verdict, judge, judge_mimo
 from pipeline.tracking.job import log_job, open_tracker
 from pipeline.tracking.tracker import Tracker
 
@@ -109,6 +109,8 @@ def _record(ctx: JobContext, job: JobState, status: str, error: str | None, firs
 def _summary(ctx: JobContext, job: JobState, status: str, error: str | None, first: config.Early,
              untracked: str | None, tracker: Tracker | None) -> tuple[dict[str, Any], Verdict | None]:
     """The ``summary.json`` document and the verdict (None for a run that did not complete)."""
+    if job.mimo is not None and not error:
+        return _mimo_summary(ctx, job, status, first, tracker, untracked)
     result, val = job.result, job.validation
     open_loop = job.raw is not None and job.raw.meta.get("loop") == "open" and not job.raw.meta.get("online")
     if open_loop:
@@ -132,6 +134,23 @@ def _summary(ctx: JobContext, job: JobState, status: str, error: str | None, fir
                             mlflow_run_id=tracker.run_id if tracker else None, notes=notes,
                             verdict=None if verdict is None else verdict.verdict,
                             reasons=[] if verdict is None else list(verdict.reasons))
+    return doc, verdict
+
+
+def _mimo_summary(ctx: JobContext, job: JobState, status: str, first: config.Early, tracker: Tracker | None,
+                  untracked: str | None) -> tuple[dict[str, Any], Verdict]:
+    """The ``summary.json`` document and the verdict of a multivariable plant's run."""
+    run = job.mimo
+    assert run is not None
+    verdict = judge_mimo(run.metrics)
+    if verdict.bad:
+        log.warning("verdict %s: %s", verdict.verdict, "; ".join(verdict.reasons))
+    initial = None if run.theta0 is None else run.controller.named(run.theta0)
+    notes = job.notes + ([f"not tracked: {untracked}"] if untracked else [])
+    doc = artifacts.summary(status, None, ctx.choices, first.seed if first.seed is not None else 0,
+                            params=run.params, initial_params=initial, metrics=run.metrics,
+                            mlflow_run_id=tracker.run_id if tracker else None, notes=notes, verdict=verdict.verdict,
+                            reasons=list(verdict.reasons))
     return doc, verdict
 
 

@@ -83,26 +83,27 @@ class MIMOPlant:
     def linear_model(self) -> TransferMatrix:
         return self.model
 
-    def noise(self, n_samples: int, seed: int | None = None) -> np.ndarray:
+    def noise(self, n_samples: int, seed: int | np.random.SeedSequence | None = None) -> np.ndarray:
         """Measurement noise (N, n): output i from the i-th stream spawned from the seed."""
-        seq = np.random.SeedSequence(self.seed if seed is None else seed)
+        seed = self.seed if seed is None else seed
+        seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         cols = [np.random.default_rng(s).standard_normal(n_samples) * sd
                 for s, sd in zip(seq.spawn(self.n), self.noise_std, strict=True)]
         return np.column_stack(cols)
 
-    def open_loop(self, u: np.ndarray, seed: int | None = None) -> np.ndarray:
+    def open_loop(self, u: np.ndarray, seed: int | np.random.SeedSequence | None = None) -> np.ndarray:
         """Measured outputs (N, n) for inputs u (N, n), from rest."""
         u = np.asarray(u, dtype=float)
         return self.model.filter(u) + self.noise(u.shape[0], seed)
 
-    def closed_loop(self, controller: TransferMatrix, r: np.ndarray, seed: int | None = None
+    def closed_loop(self, controller: TransferMatrix, r: np.ndarray, seed: int | np.random.SeedSequence | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
         """(y, u) of the loop u = C (r − y_measured) on references r (N, n), from rest."""
         r = np.asarray(r, dtype=float)
         return simulate_loop(self.model, controller, r, self.noise(r.shape[0], seed))
 
 
-def wood_berry(sample_time: float = 1.0, noise_std: float | Sequence[float] = 0.0, seed: int | None = 0) -> MIMOPlant:
+def wood_berry(sample_time: float = 1.0, noise_std: float | Sequence[float] = 0.02, seed: int | None = 0) -> MIMOPlant:
     """The Wood–Berry distillation column (module doc), time in minutes."""
     rows = [[{"num": [12.8], "den": [16.7, 1.0], "delay_s": 1.0}, {"num": [-18.9], "den": [21.0, 1.0], "delay_s": 3.0}],
             [{"num": [6.6], "den": [10.9, 1.0], "delay_s": 7.0}, {"num": [-19.4], "den": [14.4, 1.0], "delay_s": 3.0}]]
@@ -125,7 +126,7 @@ def tank_time_constants(levels: Sequence[float]) -> np.ndarray:
     return area / outlet * np.sqrt(2 * np.asarray(levels, dtype=float) / TANK["g"])
 
 
-def quadruple_tank(phase: str = "minimum", sample_time: float = 1.0, noise_std: float | Sequence[float] = 0.0,
+def quadruple_tank(phase: str = "minimum", sample_time: float = 1.0, noise_std: float | Sequence[float] = 0.01,
                    seed: int | None = 0) -> MIMOPlant:
     """The quadruple tank linearised at P₋ (``minimum``) or P₊ (``nonminimum``) (module doc)."""
     if phase not in OPERATING_POINTS:

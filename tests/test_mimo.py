@@ -185,3 +185,86 @@ def test_the_docs_example_runs_and_prints_what_the_page_shows(capsys):
     shown = re.search(r"```python\n.*?```\n\nprints\n\n```text\n(.*?)```", page, re.S).group(1)
     exec(compile(code, "docs/methods/mimo.md", "exec"), {})
     assert capsys.readouterr().out == shown
+
+
+# -- the pipeline on a multivariable plant -----------------------------------------------------------
+def test_the_pipeline_tunes_wood_berry_with_a_full_pi_and_records_every_output(run):
+    """``python -m pipeline plant=wood_berry method=vrft controller=pi_full`` with the defaults: the
+    summary, the MLflow run and the files show the gains of every element and the figures of every
+    output; the full PI couples the loops less than the diagonal one on the same experiment."""
+    import pandas as pd
+
+    docs = {}
+    for controller in ("pi_full", "pi_diagonal"):
+        doc, out = run("plant=wood_berry", "method=vrft", f"controller={controller}", "plots=true")
+        docs[controller] = doc
+        assert doc["status"] == "ok" and doc["verdict"] == "improved", doc
+        assert any("open loop" in n and "uncorrelated" in n for n in doc["notes"])
+        assert any(n.startswith("method.reference_model: auto gives M1(s) = e^(-1 s)") for n in doc["notes"])
+        m = doc["metrics"]
+        for key in ("J", "J_1", "J_2", "coupling", "coupling_12", "coupling_21", "min_sv_i_plus_l",
+                    "phase_margin_deg_1", "gain_margin_db_2", "settling_time_s_1", "overshoot_pct_2"):
+            assert key in m and np.isfinite(m[key]), key
+        assert m["J"] == pytest.approx(m["J_1"] + m["J_2"])
+        assert m["closed_loop_stable"] == 1.0
+        frame = pd.read_csv(out / "experiment.csv")
+        assert list(frame.columns) == ["t", "r1", "r2", "u1", "u2", "y1", "y2"] and len(frame) == 2000
+        assert abs(np.corrcoef(frame["u1"], frame["u2"])[0, 1]) < 0.1  # (the inputs' own streams)
+        assert (out / "step_matrix.png").stat().st_size > 10_000 and (out / "controller.json").exists()
+        logged = run.mlflow_run(doc["mlflow_run_id"]).data.metrics
+        assert logged["J_1"] == pytest.approx(m["J_1"], rel=1e-5) and logged["coupling"] == pytest.approx(m["coupling"], rel=1e-5)
+    assert sorted(docs["pi_full"]["params"]) == sorted(f"{k}_{i}{j}" for k in ("KP", "KI") for i in (1, 2)
+                                                       for j in (1, 2))
+    assert sorted(docs["pi_diagonal"]["params"]) == ["KI_11", "KI_22", "KP_11", "KP_22"]
+    assert docs["pi_full"]["metrics"]["coupling"] < 0.5 * docs["pi_diagonal"]["metrics"]["coupling"]
+
+
+def test_a_closed_loop_experiment_with_initial_gains_gives_j0(run):
+    """Initial gains (the decentralised BLT tuning of the column, Luyben 1986: K = 0.375, −0.075 and
+    τ_I = 8.29, 23.6 min) close the loop for the experiment, and J0 is the initial loop's J."""
+    gains = "{KP_11: 0.375, KI_11: 0.04524, KP_22: -0.075, KI_22: -0.003178}"
+    doc, _ = run("plant=wood_berry", "method=vrft", "controller=pi_diagonal", f"acquire.initial_params={gains}")
+    assert doc["status"] == "ok", doc
+    assert any("closed loop with the initial gains" in n for n in doc["notes"])
+    assert doc["initial_params"]["KP_11"] == 0.375 and "J0" in doc["metrics"] and "J0_2" in doc["metrics"]
+    assert doc["verdict"] in ("improved", "no_better")
+    assert (doc["verdict"] == "improved") == (doc["metrics"]["J"] < doc["metrics"]["J0"])
+
+
+@pytest.mark.parametrize("overrides,match", [
+    (["plant=wood_berry", "method=frit"], "method: frit tunes single-input single-output loops; a multivariable plant"),
+    (["plant=wood_berry", "method=vtiger", "data=step"], "method: vtiger tunes single-input single-output loops"),
+    (["plant=wood_berry", "optimiser=cmaes"], "optimiser: multivariable VRFT solves its least-squares problems"),
+    (["plant=wood_berry", "method.filter=optimal"], "method.filter: a multivariable plant takes m1m or none"),
+    (["plant=quadruple_tank", "controller=pi"], "controller: plant quadruple_tank (minimum phase) is 2 × 2: choose"),
+    (["plant=g1", "controller=pi_full"], "controller: a multivariable controller, and plant g1 has one loop"),
+    (["plant=wood_berry", "method.instrument=repeat"], "method.instrument: instruments are not offered"),
+    (["plant=quadruple_tank", "plant.phase=sideways"], "plant.phase: expected one of minimum, nonminimum"),
+    (["plant=wood_berry", "acquire.initial_params={KP_11: 1}"], "acquire.initial_params: expected gains"),
+])
+def test_multivariable_bad_input_is_one_line_naming_the_key(run, capsys, overrides, match):
+    doc, _ = run(*overrides, expect_fail=True)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and match in err[-1], err[-1]
+    assert doc["status"] == "failed" and run.mlflow_run(doc["mlflow_run_id"]).info.status == "FAILED"
+
+
+def test_the_diagonal_against_full_preset_composes_four_jobs():
+    from tests.helpers import compose
+
+    cfg = compose(["experiment=mimo_pi"], return_hydra_config=True)
+    params = cfg.hydra.sweeper.params
+    assert params.plant == "wood_berry,quadruple_tank" and params.controller == "pi_diagonal,pi_full"
+    assert cfg.method._target_ == "methods.vrft.VRFT"
+
+
+def test_a_deterministic_source_gives_one_experiment_per_input(run):
+    """A square wave drives one input at a time (the other at rest), one experiment after the other."""
+    import pandas as pd
+
+    doc, out = run("plant=tf_mimo", "method=vrft", "data=square", "data.period=200", "data.duration=600")
+    assert doc["status"] == "ok" and doc["verdict"] == "improved", doc
+    assert any("one square experiment per input, one after another (600 samples each)" in n for n in doc["notes"])
+    frame = pd.read_csv(out / "experiment.csv")
+    assert len(frame) == 1200
+    assert (frame["u2"][:600] == 0).all() and (frame["u1"][600:] == 0).all() and frame["u1"][:600].abs().max() > 0

@@ -252,3 +252,16 @@ class MIMOController:
 
     def named(self, theta: np.ndarray) -> dict[str, float]:
         return {k: float(v) for k, v in zip(self.names, np.asarray(theta, dtype=float), strict=True)}
+
+
+def mimo_pid(ts: float, n: int = 2, full: bool = False, form: str = "backward", terms: str = "PI", tau: float = 0.1,
+             discretisation: str = "zoh") -> MIMOController:
+    """An n × n controller of PID (or PI: ``terms``) elements in one of the papers' forms
+    (:func:`methods.core.controllers.pid`): on the diagonal only (decentralised, ``full=False``)
+    or in every element (``full=True``)."""
+    from methods.core.controllers import pid
+
+    n = int(n)
+    if n < 2:
+        raise ConfigError("controller", f"a multivariable controller needs a plant with 2 or more loops, got {n}")
+    return MIMOController.of(pid(ts, form=form, terms=terms, tau=tau, discretisation=discretisation), n, bool(full))

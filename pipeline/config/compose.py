@@ -31,6 +31,7 @@ from pipeline.config.schema import Settings, allowed_target, refuse_nested_targe
 from pipeline.data.recorded import RecordedData
 from pipeline.data.sources import Signal
 from plants.base import Plant
+from plants.mimo import MIMOPlant
 
 __all__ = ["Components", "build", "instantiate_group", "make_controller"]
 
@@ -46,8 +47,9 @@ class Components:
 
     Attributes
     ----------
-    plant : Plant or None
-        The simulated plant (None for recorded data).
+    plant : Plant, MIMOPlant or None
+        The simulated plant (None for recorded data); a multivariable one runs
+        :mod:`pipeline.stages.mimo`.
     recording : RecordedData or None
         The recorded experiment (``plant=recorded``).
     source : Signal or None
@@ -67,7 +69,7 @@ class Components:
         What composition chose for the user (an automatic reference model).
     """
 
-    plant: Plant | None
+    plant: Plant | MIMOPlant | None
     recording: RecordedData | None
     source: Signal | None
     controller_factory: Callable[..., LinearController]
@@ -168,7 +170,7 @@ def build(cfg: DictConfig, settings: Settings, launch_dir: Path | None = None) -
     streams = Streams(seed=settings.seed, data_seed=_seed(cfg, "data.seed"), plant_seed=_seed(cfg, "plant.seed"),
                       optimiser_seed=_seed(cfg, "optimiser.seed"))
     target = instantiate_group(cfg, "plant")
-    plant = target if isinstance(target, Plant) else None
+    plant = target if isinstance(target, Plant | MIMOPlant) else None
     recording = target if isinstance(target, RecordedData) else None
     if plant is None and recording is None:
         raise ConfigError("plant._target_", f"{type(target).__name__} is neither a plant nor recorded data")
@@ -176,7 +178,8 @@ def build(cfg: DictConfig, settings: Settings, launch_dir: Path | None = None) -
     factory = instantiate_group(cfg, "controller", _partial_=True)
     notes: list[str] = []
     spec = OmegaConf.select(cfg, "method.reference_model")
-    if OmegaConf.is_dict(spec) and spec.get("auto") and spec.get("num") is None and spec.get("den") is None:
+    if OmegaConf.is_dict(spec) and spec.get("auto") and spec.get("num") is None and spec.get("den") is None \
+            and not isinstance(plant, MIMOPlant):  # (a multivariable plant's M, one per output: pipeline.stages.mimo)
         resolved, how = auto_reference_model(OmegaConf.to_container(spec, resolve=True), settings, plant, factory,
                                              recording, launch_dir)
         cfg = cfg.copy()

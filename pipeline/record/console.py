@@ -67,6 +67,10 @@ def run_summary(doc: Mapping[str, Any], out_dir: Path, link: str) -> str:
             figs.append(f"{label} {number(m[key], 3)} {unit}{initial}")
     if figs:
         lines.append(", ".join(figs))
+    unit = next((n.split()[3].rstrip(",") for n in doc.get("notes") or [] if n.startswith("times are in ")), "s")
+    loops = mimo_lines(m, unit)
+    if loops:
+        lines.extend(loops)
     said = next((n.split(" — ")[0] for n in doc.get("notes") or [] if n.startswith("predicted ")), None)
     if said:
         covered = {1.0: " (the validated truth lies in the bands)",
@@ -76,6 +80,25 @@ def run_summary(doc: Mapping[str, Any], out_dir: Path, link: str) -> str:
         lines.append(f"from the data alone: {said}{covered}")
     lines.append(f"verdict: {doc.get('verdict')}" + (f" ({'; '.join(doc['reasons'])})" if doc.get("reasons") else ""))
     return "\n".join(lines)
+
+
+def mimo_lines(m: Mapping[str, float], unit: str = "s") -> list[str]:
+    """A multivariable run's figures per loop and of the coupling (empty for one loop); times in ``unit``."""
+    if "coupling" not in m:
+        return []
+    lines = []
+    k = 1
+    while f"overshoot_pct_{k}" in m or f"settling_time_s_{k}" in m or f"J_{k}" in m:
+        parts = [f"J {number(m[f'J_{k}'])}" if f"J_{k}" in m else ""]
+        for label, key, suffix in (("overshoot", "overshoot_pct", "%"), ("settling", "settling_time_s", unit),
+                                   ("GM", "gain_margin_db", "dB"), ("PM", "phase_margin_deg", "deg")):
+            if f"{key}_{k}" in m:
+                parts.append(f"{label} {number(m[f'{key}_{k}'], 3)} {suffix}")
+        lines.append(f"loop {k}: " + ", ".join(p for p in parts if p))
+        k += 1
+    lines.append(f"coupling (peak off-diagonal step response) {number(m['coupling'], 3)}, min σ(I + L) "
+                 f"{number(m.get('min_sv_i_plus_l'), 3)}")
+    return lines
 
 
 def job_line(doc: Mapping[str, Any], folder: str, total: int | None) -> str:

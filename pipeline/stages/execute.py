@@ -16,14 +16,17 @@ import numpy as np
 from methods.base import OnlineMethod, Progress
 from methods.core.controllers import LinearController
 from methods.core.errors import ConfigError
+from methods.core.mimo import MIMOController
 from pipeline.config import RunConfig
 from pipeline.config.compose import make_controller
 from pipeline.data.recorded import RecordedData
 from pipeline.stages.acquire import acquire, read_recorded
+from pipeline.stages.mimo import execute_mimo
 from pipeline.stages.prefilter import prefilter
 from pipeline.stages.state import JobState
 from pipeline.stages.tune import tune_offline, tune_online
 from pipeline.stages.validate import validate, validate_recorded
+from plants.mimo import MIMOPlant
 
 __all__ = ["execute", "recorded_theta"]
 
@@ -38,11 +41,22 @@ def execute(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress 
     job.notes.extend(comps.notes)
     method, plant = comps.method, comps.plant
     job.method_name = method.name
+    if isinstance(plant, MIMOPlant):
+        job.mimo = execute_mimo(plant, comps.source, comps.controller_factory, method, comps.solver, settings,
+                                comps.streams)
+        job.notes.extend(job.mimo.notes)
+        job.units = (plant.time_unit, "")
+        job.timings["total_time_s"] = time.perf_counter() - t_start
+        return
     if plant is not None:
         job.input_range, job.shaded = plant.input_range, plant.shaded()
         job.units = (plant.output_unit, plant.input_unit)
         job.dead_zone, job.linear = plant.has_dead_zone, plant.is_linear
         job.controller = make_controller(comps.controller_factory, plant.sample_time)
+        if isinstance(job.controller, MIMOController):
+            raise ConfigError("controller", f"a multivariable controller, and plant {plant.name} has one loop: use "
+                                            "controller=pi or pid (the _diagonal and _full ones are for "
+                                            "plant=wood_berry, quadruple_tank or tf_mimo)")
         job.theta0 = None if acq.initial_params is None else \
             job.controller.check_theta(acq.initial_params, key=acq.initial_params_key)
 

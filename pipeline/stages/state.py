@@ -9,6 +9,7 @@ import numpy as np
 from methods.core.controllers import LinearController
 from methods.core.experiment import Experiment
 from methods.core.results import TuningResult
+from pipeline.stages.mimo import MIMORun
 from pipeline.stages.validate import Validation
 
 __all__ = ["JobState"]
@@ -51,3 +52,5 @@ class JobState:
     shaded: list[tuple[float, float, str]] = field(default_factory=list)
     dead_zone: bool = False
     linear: bool = True
+    #: a multivariable plant's run (:mod:`pipeline.stages.mimo`), in place of raw … validation
+    mimo: MIMORun | None = None

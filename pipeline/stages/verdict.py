@@ -212,3 +212,21 @@ def _evidence(found: dict, m: Mapping[str, float], method_name: str) -> None:
     if method_name != "none":
         found["suspect"].append("recorded data: the prediction gives no figure to compare with the initial loop's "
                                 "(no predicted J or settling time), so nothing shows the tuned loop is better")
+
+
+def judge_mimo(metrics: Mapping[str, float]) -> Verdict:
+    """The verdict of a multivariable plant's run (:mod:`pipeline.stages.mimo`): ``unstable`` when a
+    pole of the whole tuned loop lies outside the unit circle; ``suspect`` when a loop has not
+    settled within the validation's horizon (its figures are unknown); ``no_better`` when J is not
+    below the initial controller's J0 (a closed-loop experiment); else ``improved``."""
+    if metrics.get("closed_loop_stable") != 1.0:
+        return Verdict("unstable", (f"the tuned multivariable loop is unstable: closed-loop pole radius "
+                                    f"{metrics.get('closed_loop_pole_radius', float('nan')):.6g} >= 1",))
+    loose = sorted(k for k, v in metrics.items() if k.startswith("settling_time_s_") and not np.isfinite(v))
+    if loose:
+        return Verdict("suspect", tuple(f"loop {k.rsplit('_', 1)[1]} does not settle within the validation's horizon"
+                                        for k in loose))
+    if "J0" in metrics and metrics["J"] >= metrics["J0"]:
+        return Verdict("no_better", (f"J = {metrics['J']:.4g} is not below the initial controller's "
+                                     f"J0 = {metrics['J0']:.4g}",))
+    return Verdict("improved")

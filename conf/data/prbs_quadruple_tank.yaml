@@ -1,0 +1,8 @@
+# A PRBS on each input of a multivariable plant (quadruple-tank experiment), each from its own stream
+# (the inputs uncorrelated, applied together); held for hold samples.
+defaults:
+  - prbs
+  - _self_
+
+duration: 3000.0
+hold: 30

@@ -1,0 +1,106 @@
+"""The files of a multivariable plant's run: ``experiment.csv`` (columns t, r1…rn, u1…un, y1…yn),
+``controller.json`` (every element's gains and transfer function), ``validation.csv`` and the
+figures ``experiment.png`` and ``step_matrix.png`` (the n × n step responses of the tuned loop,
+beside M on the diagonal). Each file is complete or absent."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from methods.core.mimo import MIMOExperiment
+from pipeline.data.files import atomic, write_csv
+from pipeline.stages.mimo import MIMORun
+
+
+def columns(exp: MIMOExperiment) -> dict[str, np.ndarray]:
+    """t, r1…rn, u1…un, y1…yn."""
+    out: dict[str, np.ndarray] = {"t": exp.t}
+    for name, x in (("r", exp.r), ("u", exp.u), ("y", exp.y)):
+        out.update({f"{name}{i + 1}": x[:, i] for i in range(exp.channels)})
+    return out
+
+
+def controller_doc(run: MIMORun) -> dict:
+    """The tuned controller: its gains by name and each element C_ij as a transfer function."""
+    c = run.controller.matrix(run.theta)
+    return {"kind": "mimo", "n": run.controller.n, "full": run.controller.full, "params": run.params,
+            "elements": {f"C{i + 1}{j + 1}": el.to_dict() for i, row in enumerate(c.rows) for j, el in enumerate(row)
+                         if el is not None},
+            "reference_models": {f"M{i + 1}": m.to_dict() for i, m in enumerate(run.models)}}
+
+
+def write(out_dir: Path, run: MIMORun, figures: bool, minimal: bool) -> list[Path]:
+    """The run's files (see the module doc)."""
+    files = []
+    with atomic(out_dir / "controller.json") as tmp:
+        tmp.write_text(json.dumps(controller_doc(run), indent=2) + "\n")
+    files.append(out_dir / "controller.json")
+    if minimal:
+        return files
+    files.append(write_csv(out_dir / "experiment.csv", columns(run.raw)))
+    val = columns(run.validation)
+    val.update({f"y_target{i + 1}": run.target[:, i] for i in range(run.target.shape[1])})
+    files.append(write_csv(out_dir / "validation.csv", val, digits=10))
+    if figures:
+        files.append(experiment_figure(out_dir / "experiment.png", run))
+        files.append(step_figure(out_dir / "step_matrix.png", run))
+    return files
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(plt, fig, path: Path) -> Path:
+    try:
+        with atomic(path) as tmp:
+            fig.tight_layout()
+            fig.savefig(tmp, dpi=72, format="png")
+    finally:
+        plt.close(fig)
+    return path
+
+
+def experiment_figure(path: Path, run: MIMORun) -> Path:
+    """Each input and output of the experiment, one row per channel."""
+    plt = _pyplot()
+    n = run.raw.channels
+    fig, axes = plt.subplots(n, 2, figsize=(11, 2.6 * n), sharex=True, squeeze=False)
+    t = run.raw.t
+    for i in range(n):
+        axes[i, 0].plot(t, run.raw.u[:, i], lw=0.8)
+        axes[i, 0].set_ylabel(f"u{i + 1}")
+        axes[i, 1].plot(t, run.raw.y[:, i], lw=0.8)
+        axes[i, 1].set_ylabel(f"y{i + 1}")
+    axes[0, 0].set_title(f"experiment ({run.raw.meta.get('loop', 'open')} loop): inputs")
+    axes[0, 1].set_title("outputs")
+    return _save(plt, fig, path)
+
+
+def step_figure(path: Path, run: MIMORun) -> Path:
+    """Y[i, j]: output i after a unit step of reference j, the tuned loop (M on the diagonal)."""
+    plt = _pyplot()
+    n = run.controller.n
+    steps = run.step.shape[0]
+    t = np.arange(steps) * run.raw.ts
+    fig, axes = plt.subplots(n, n, figsize=(5 * n, 2.8 * n), sharex=True, squeeze=False)
+    for i in range(n):
+        for j in range(n):
+            ax = axes[i, j]
+            ax.plot(t, run.step[:, i, j], lw=1.2, label="tuned loop")
+            if i == j:
+                ax.plot(t, run.models[i].filter(np.ones(steps)), "k--", lw=0.9, label=f"M{i + 1}")
+                ax.legend(fontsize=8, frameon=False)
+            ax.set_title(f"r{j + 1} → y{i + 1}", fontsize=9)
+            ax.grid(alpha=0.3)
+    coupling = run.metrics.get("coupling")
+    fig.suptitle("step responses of the tuned loop" + (f" (coupling {coupling:.3g})" if coupling is not None else ""))
+    return _save(plt, fig, path)

@@ -1,0 +1,208 @@
+"""The stages of a run on a multivariable plant: acquire → tune (multivariable VRFT) → validate.
+
+* **acquire**: a random data source (PRBS, white noise) drives every input at once, each from its
+  own stream (the inputs uncorrelated); a deterministic one (step, square wave, sinusoid) drives
+  one input at a time, one experiment per input, one after another. Open loop unless initial gains
+  (``acquire.initial_params``, named ``KP_11`` …) are given; then the references are the signals
+  and the initial controller closes the loop. Said in the run's notes.
+* **tune**: the method's multivariable form (:meth:`methods.base.Method.multivariable`:
+  ``method=vrft`` gives :class:`methods.vrft_mimo.MultivariableVRFT`) with its M (``auto``: one
+  per output, from the plant's own diagonal element, see :func:`reference_models`). The other
+  methods are single-input single-output and are refused, naming ``method``.
+* **validate**: the tuned loop on the plant's model: closed-loop poles, the step-response matrix
+  and its figures (:func:`methods.core.mimo_loop.loop_figures`), and J per output, J = Σ_i J_i, on
+  a noise-free run stepping each reference in turn (J0 likewise for the initial controller).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from methods.core.errors import ConfigError
+from methods.core.mimo import MIMOController, MIMOExperiment
+from methods.core.mimo_loop import loop_figures, simulate_loop, tracking_cost
+from methods.core.transfer import DiscreteTF, tf_from_config
+from plants.mimo import MIMOPlant
+
+__all__ = ["MIMORun", "execute_mimo", "reference_models"]
+
+
+@dataclass
+class MIMORun:
+    """What the stages of a multivariable run produced."""
+
+    raw: MIMOExperiment
+    controller: MIMOController
+    models: tuple[DiscreteTF, ...]
+    theta: np.ndarray
+    theta0: np.ndarray | None
+    validation: MIMOExperiment
+    target: np.ndarray
+    step: np.ndarray
+    metrics: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def params(self) -> dict[str, float]:
+        return self.controller.named(self.theta)
+
+
+def execute_mimo(plant: MIMOPlant, source: Any, factory: Any, method: Any, solver: Any, settings: Any,
+                 streams: Any) -> MIMORun:
+    """Acquire, tune and validate on a multivariable plant (see the module doc)."""
+    t_start = time.perf_counter()
+    said_models: list[str] = []
+
+    def resolve(spec: Any) -> tuple[DiscreteTF, ...]:
+        models, how = reference_models(spec, plant)
+        said_models.append(how)
+        return models
+
+    vrft = method.multivariable(resolve)  # (a method that cannot is refused here, naming method)
+    if solver is not None and solver.name not in ("least_squares",):
+        raise ConfigError("optimiser", f"multivariable VRFT solves its least-squares problems in closed form: "
+                                       f"optimiser={solver.name} is not offered for a multivariable plant")
+    try:
+        controller = factory(ts=plant.sample_time, n=plant.n)
+    except TypeError:
+        raise ConfigError("controller", f"plant {plant.name} is {plant.n} × {plant.n}: choose controller=pi_diagonal, "
+                                        "pid_diagonal, pi_full or pid_full") from None
+    if not isinstance(controller, MIMOController):
+        raise ConfigError("controller", f"plant {plant.name} is {plant.n} × {plant.n}: choose "
+                                        "controller=pi_diagonal, pid_diagonal, pi_full or pid_full")
+    acq = settings.acquire
+    theta0 = None
+    if acq.initial_params is not None:
+        theta0 = check_gains(controller, acq.initial_params, acq.initial_params_key)
+    notes: list[str] = []
+    if plant.time_unit != "s":
+        notes.append(f"times are in {plant.time_unit}, the plant's time unit (the sampling time, the settling and "
+                     "rise times)")
+    models = vrft.models_tf
+    notes.extend(said_models)
+    raw, said = acquire_mimo(plant, source, controller, theta0, streams)
+    notes.append(said)
+    t0 = time.perf_counter()
+    theta = vrft.tune(raw, controller)
+    tune_time = time.perf_counter() - t0
+    metrics: dict[str, float] = {"J_V": vrft.cost(raw, controller, theta), "tune_time_s": tune_time}
+    horizon = raw.n if source_is_random(source) else raw.n // plant.n
+    val, target, step, figures = validate_mimo(plant, controller, theta, models, horizon)
+    metrics.update(figures)
+    if figures.get("closed_loop_stable") == 1.0:
+        costs = tracking_cost(val.y, target)
+        metrics.update({f"J_{i + 1}": float(c) for i, c in enumerate(costs)})
+        metrics["J"] = float(np.sum(costs))
+        if theta0 is not None:
+            y0, _ = simulate_loop(plant.model, controller.matrix(theta0), val.r)
+            if np.all(np.isfinite(y0)):
+                costs0 = tracking_cost(y0, target)
+                metrics.update({f"J0_{i + 1}": float(c) for i, c in enumerate(costs0)})
+                metrics["J0"] = float(np.sum(costs0))
+    metrics["total_time_s"] = time.perf_counter() - t_start
+    return MIMORun(raw, controller, models, theta, theta0, val, target, step, metrics, notes)
+
+
+def check_gains(controller: MIMOController, gains: Any, key: str) -> np.ndarray:
+    """Named initial gains (``KP_11`` …) as θ, refusing unknown or missing names."""
+    if not hasattr(gains, "keys"):
+        raise ConfigError(key, f"expected named gains {list(controller.names)}, got {gains!r}")
+    unknown = [k for k in gains if k not in controller.names]
+    missing = [k for k in controller.names if k not in gains]
+    if unknown or missing:
+        raise ConfigError(key, f"expected gains {list(controller.names)}; " + (f"unknown {unknown} " if unknown else "")
+                               + (f"missing {missing}" if missing else ""))
+    return np.array([float(gains[k]) for k in controller.names])
+
+
+def source_is_random(source: Any) -> bool:
+    return dataclasses.is_dataclass(source) and "seed" in {f.name for f in dataclasses.fields(source)}
+
+
+def acquire_mimo(plant: MIMOPlant, source: Any, controller: MIMOController, theta0: np.ndarray | None,
+                 streams: Any) -> tuple[MIMOExperiment, str]:
+    """The experiment (see the module doc) and the sentence that says how it was taken."""
+    n, ts = plant.n, plant.sample_time
+    if source_is_random(source):
+        seed = source.seed if isinstance(source.seed, np.random.SeedSequence) else np.random.SeedSequence(source.seed)
+        columns = [dataclasses.replace(source, seed=s).generate(ts)[1] for s in seed.spawn(n)]
+        signal = np.column_stack(columns)
+        how = f"{n} uncorrelated {source.name} signals, one per input from its own stream, applied together"
+    else:
+        one = source.generate(ts)[1]
+        signal = np.zeros((one.size * n, n))
+        for j in range(n):
+            signal[j * one.size:(j + 1) * one.size, j] = one
+        how = f"one {source.name} experiment per input, one after another ({one.size} samples each)"
+    seed = streams.acquisition()
+    if theta0 is None:
+        y = plant.open_loop(signal, seed)
+        data = MIMOExperiment(ts, r=signal, u=signal, y=y, meta={"loop": "open", "source": "data"})
+        return data, f"the experiment: open loop (no initial gains in acquire.initial_params), {how}"
+    y, u = plant.closed_loop(controller.matrix(theta0), signal, seed)
+    if not np.all(np.isfinite(y)) or np.max(np.abs(y)) > 1e12:
+        raise ConfigError("acquire.initial_params", "the initial controller does not stabilise the plant")
+    data = MIMOExperiment(ts, r=signal, u=u, y=y, meta={"loop": "closed", "source": "data"})
+    return data, f"the experiment: closed loop with the initial gains, the references {how}"
+
+
+def reference_models(spec: Any, plant: MIMOPlant) -> tuple[tuple[DiscreteTF, ...], str]:
+    """M₁ … Mₙ and the sentence that says how they were chosen.
+
+    ``auto``: Mᵢ = z^{-(dᵢ − 1)}/(τᵢs + 1)^order sampled by ZOH, with dᵢ the delay of the plant's
+    diagonal element Gᵢᵢ (samples, the hold's included) and τᵢ from the 63 % time of Gᵢᵢ's step
+    response (after its delay) divided by ``speed``, as ``auto`` scales a single loop's M; a given
+    M (num, den) is every output's."""
+    from scipy.special import gammaincinv
+
+    spec = dict(spec)
+    ts = plant.sample_time
+    if not (spec.get("auto") and spec.get("num") is None and spec.get("den") is None):
+        m = tf_from_config(spec, ts, key="method.reference_model")
+        return tuple(m for _ in range(plant.n)), f"method.reference_model: the given M on each of the {plant.n} outputs"
+    order, speed = int(spec.get("order", 2)), float(spec.get("speed", 1.0))
+    models, parts = [], []
+    for i in range(plant.n):
+        g = plant.model.rows[i][i]
+        if g is None or not g.is_stable():
+            raise ConfigError("method.reference_model", f"auto scales M to the plant's diagonal element "
+                                                        f"G{i + 1}{i + 1}, which is zero or unstable here: give num "
+                                                        "and den")
+        d = g.relative_degree
+        y = g.filter(np.ones(20000)) / g.dcgain()
+        hit = np.flatnonzero(y >= 1 - np.exp(-1))
+        if not hit.size:
+            raise ConfigError("method.reference_model", f"auto: G{i + 1}{i + 1}'s step response does not settle")
+        t63 = (hit[0] - d + 1) * ts
+        tau = t63 / float(gammaincinv(order, 1 - np.exp(-1))) / speed
+        den = np.poly1d([tau, 1.0]) ** order
+        m = tf_from_config({"num": [1.0], "den": den.coeffs.tolist()}, ts, key="method.reference_model")
+        models.append(DiscreteTF(np.concatenate([np.zeros(max(d - 1, 0)), m.b]), m.a, ts))
+        parts.append(f"M{i + 1}(s) = e^(-{(d - 1) * ts:g} s)/({tau:.4g} s + 1)^{order}")
+    return tuple(models), ("method.reference_model: auto gives " + ", ".join(parts)
+                           + f" (each loop's delay, and its 63 % time divided by speed {speed:g})")
+
+
+def validate_mimo(plant: MIMOPlant, controller: MIMOController, theta: np.ndarray, models: tuple[DiscreteTF, ...],
+                  horizon: int) -> tuple[MIMOExperiment, np.ndarray, np.ndarray, dict[str, float]]:
+    """The noise-free validation run (each reference stepped in turn for ``horizon`` samples), M r on
+    it, the step-response matrix and the loop's figures."""
+    from methods.core.mimo_loop import step_matrix
+
+    n, ts = plant.n, plant.sample_time
+    c = controller.matrix(theta)
+    figures = loop_figures(plant.model, c, horizon)
+    r = np.zeros((horizon * n, n))
+    for j in range(n):
+        r[j * horizon:, j] = 1.0  # (reference j steps at the start of segment j and stays)
+    target = np.column_stack([m.filter(r[:, i]) for i, m in enumerate(models)])
+    stable = figures.get("closed_loop_stable") == 1.0
+    y, u = simulate_loop(plant.model, c, r) if stable else (np.full_like(r, np.nan), np.full_like(r, np.nan))
+    step = step_matrix(plant.model, c, horizon) if stable else np.full((horizon, n, n), np.nan)
+    return MIMOExperiment(ts, r=r, u=np.nan_to_num(u), y=np.nan_to_num(y), meta={"validation": True}), target, step, \
+        figures
