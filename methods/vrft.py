@@ -225,12 +225,11 @@ class VRFT(ReferenceModelMixin, OfflineMethod):
         filter and M (one per output, from ``reference_models(self.reference_model)``)."""
         from methods.vrft_mimo import FILTERS, MultivariableVRFT
 
-        if self.instrument != "none":
-            raise ConfigError("method.instrument", "instruments are not offered for a multivariable plant yet: "
-                                                   "use method.instrument=none")
-        if self.bounds is not None:
-            raise ConfigError("method.bounds", "bounds are not offered for a multivariable plant yet")
+        if self.instrument == "arx":
+            raise ConfigError("method.instrument", "instrument=arx is not offered for a multivariable plant: use "
+                                                   "method.instrument=repeat (a second experiment) or none")
         if not (isinstance(self.filter, str) and self.filter in FILTERS):
             raise ConfigError("method.filter", f"a multivariable plant takes {' or '.join(FILTERS)}, "
                                                f"got {self.filter!r}")
-        return MultivariableVRFT(reference_models(self.reference_model), filter=self.filter)
+        return MultivariableVRFT(reference_models(self.reference_model), filter=self.filter,
+                                 instrument=self.instrument, bounds=self.bounds)

@@ -18,13 +18,15 @@ signal is put on k = −D … N − 1 − D, the plant at rest before time 0.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from methods.core.bounds import Bounds
 from methods.core.errors import ConfigError, DataError
 from methods.core.mimo import MIMOController, MIMOExperiment
-from methods.core.problem import check_excitation
+from methods.core.problem import Problem, Regression, check_excitation
 from methods.core.reference import ReferenceModel
 from methods.core.transfer import DiscreteTF
 
@@ -41,11 +43,21 @@ class MultivariableVRFT:
         M₁ … Mₙ, the diagonal of M (stable, with stable inverses).
     filter : {"m1m", "none"}
         The data filter L.
+    instrument : {"none", "repeat"}
+        ``repeat``: instruments from a second experiment with the same inputs and independent noise
+        (``MIMOExperiment.y_iv``): the regressors rebuilt from its virtual errors.
+    bounds : mapping, optional
+        ``{lb, ub}`` on the gains by name (``KP_11`` …) or as lists, for :meth:`problem`.
     """
 
     name = "vrft"
 
-    def __init__(self, reference_models: Sequence[DiscreteTF], filter: str = "m1m"):
+    def __init__(self, reference_models: Sequence[DiscreteTF], filter: str = "m1m", instrument: str = "none",
+                 bounds: Mapping[str, Any] | None = None):
+        if instrument not in ("none", "repeat"):
+            raise ConfigError("method.instrument", f"a multivariable plant takes none or repeat, got {instrument!r}")
+        self.instrument = instrument
+        self.bounds = bounds
         if filter not in FILTERS:
             raise ConfigError("method.filter", f"multivariable VRFT takes {' or '.join(FILTERS)}, got {filter!r}")
         self.models = tuple(ReferenceModel(m, key=f"method.reference_model[{i}]")
@@ -77,12 +89,14 @@ class MultivariableVRFT:
             out[:, j] = r_bar - on_grid(y[:, j], big_d)
         return out, big_d
 
-    def rows(self, data: MIMOExperiment, controller: MIMOController) -> list[tuple[np.ndarray, np.ndarray]]:
-        """The regression of each plant input i: (Φᵢ, Lᵢ uᵢ), Φᵢ's columns Lᵢ βₗ ēⱼ over row i's elements."""
+    def rows(self, data: MIMOExperiment, controller: MIMOController, y: np.ndarray | None = None
+             ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The regression of each plant input i: (Φᵢ, Lᵢ uᵢ), Φᵢ's columns Lᵢ βₗ ēⱼ over row i's
+        elements (ē from ``y``, the experiment's own outputs unless given: an instrument's)."""
         if controller.n != data.channels:
             raise ConfigError("controller", f"a {controller.n} × {controller.n} controller for a plant with "
                                             f"{data.channels} inputs and outputs")
-        e_bar, big_d = self.virtual_errors(np.asarray(data.y, dtype=float))
+        e_bar, big_d = self.virtual_errors(np.asarray(data.y if y is None else y, dtype=float))
         out = []
         for i, (row, lf) in enumerate(zip(controller.elements, self.filters(), strict=True)):
             cols = [c.regressors(e_bar[:, j]) for j, c in enumerate(row) if c is not None]
@@ -106,6 +120,25 @@ class MultivariableVRFT:
             at += width
         return np.concatenate(theta)
 
+    def problem(self, data: MIMOExperiment, controller: MIMOController, theta0: np.ndarray | None = None) -> Problem:
+        """J_V as one regression for any solver: the rows of every input stacked, Φ block-diagonal
+        (a least-squares solution equals :meth:`tune`'s), with instruments for ``instrument=repeat``
+        and the gain box ``bounds`` (CMA-ES and PSO search it, on the same batch cost)."""
+        rows = self.rows(data, controller)
+        phi, target = _stack(rows)
+        z = None
+        if self.instrument == "repeat":
+            if data.y_iv is None:
+                raise DataError("acquire.iv", "instrument=repeat needs a second experiment (y_iv) in the data")
+            z = _stack(self.rows(data, controller, data.y_iv))[0]
+        names = controller.names
+        reg = Regression(phi, target, z, names=names, data_key=data.meta.get("source", "data"))
+        bounds = Bounds.from_config(self.bounds, names, key="method.bounds")
+        x0 = np.zeros(len(names)) if theta0 is None else np.asarray(theta0, dtype=float)
+        if bounds is not None and theta0 is None:
+            x0 = np.clip(x0, bounds.lb, bounds.ub)  # (no initial controller: the box's nearest point to 0)
+        return Problem(self.name, names, x0, bounds=bounds, regression=reg)
+
     def cost(self, data: MIMOExperiment, controller: MIMOController, theta: np.ndarray) -> float:
         """J_V(θ) / N."""
         parts = []
@@ -116,6 +149,18 @@ class MultivariableVRFT:
             at += width
         res = np.concatenate(parts)
         return float(res @ res) / data.n
+
+
+def _stack(rows: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """Φ block-diagonal (input i's rows in its own parameters' columns) and the targets stacked."""
+    width = sum(phi.shape[1] for phi, _ in rows)
+    blocks, at = [], 0
+    for phi, _ in rows:
+        block = np.zeros((phi.shape[0], width))
+        block[:, at:at + phi.shape[1]] = phi
+        blocks.append(block)
+        at += phi.shape[1]
+    return np.vstack(blocks), np.concatenate([t for _, t in rows])
 
 
 def on_grid(x: np.ndarray, big_d: int) -> np.ndarray:

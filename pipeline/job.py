@@ -34,6 +34,7 @@ from pipeline.config.context import JobContext, config_values, default_values, j
 from pipeline.config.environment import LAUNCHER_ENV, sweep_size
 from pipeline.config.schema import Settings, TrackingSettings
 from pipeline.record import artifacts, names
+from pipeline.record import mimo as mimo_files
 from pipeline.record.console import job_line, run_summary
 from pipeline.record.links import ui_link
 from pipeline.stages.execute import execute
@@ -87,8 +88,12 @@ def _record(ctx: JobContext, job: JobState, status: str, error: str | None, firs
     """summary.json, the run folder's files and the MLflow run: (summary, verdict, why untracked)."""
     doc, verdict = _summary(ctx, job, status, error, first, untracked, tracker)
     try:
-        files = artifacts.write_outputs(ctx.out_dir, job, doc, error, figures=settings.figures if settings else True,
-                                        minimal=settings is not None and settings.artifacts == "minimal")
+        figures = settings.figures if settings else True
+        minimal = settings is not None and settings.artifacts == "minimal"
+        if job.mimo is None:
+            files = artifacts.write_outputs(ctx.out_dir, job, doc, error, figures=figures, minimal=minimal)
+        else:
+            files = mimo_files.write_outputs(ctx.out_dir, job.mimo, doc, error, figures=figures, minimal=minimal)
     except OSError as err:  # a full or read-only disk: the run fails, in one line, and MLflow says so
         status, error = "failed", f"could not write the results to {ctx.out_dir}: {err.strerror or err}"
         doc = {**doc, "status": status, "error": error}
@@ -142,7 +147,7 @@ def _mimo_summary(ctx: JobContext, job: JobState, status: str, first: config.Ear
     """The ``summary.json`` document and the verdict of a multivariable plant's run."""
     run = job.mimo
     assert run is not None
-    verdict = judge_mimo(run.metrics)
+    verdict = judge_mimo(run.metrics, validated=run.validation is not None)
     if verdict.bad:
         log.warning("verdict %s: %s", verdict.verdict, "; ".join(verdict.reasons))
     initial = None if run.theta0 is None else run.controller.named(run.theta0)

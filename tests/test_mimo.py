@@ -234,11 +234,11 @@ def test_a_closed_loop_experiment_with_initial_gains_gives_j0(run):
 @pytest.mark.parametrize("overrides,match", [
     (["plant=wood_berry", "method=frit"], "method: frit tunes single-input single-output loops; a multivariable plant"),
     (["plant=wood_berry", "method=vtiger", "data=step"], "method: vtiger tunes single-input single-output loops"),
-    (["plant=wood_berry", "optimiser=cmaes"], "optimiser: multivariable VRFT solves its least-squares problems"),
+    (["plant=wood_berry", "optimiser=pso"], "method.bounds: PSO needs finite lb and ub for every parameter"),
     (["plant=wood_berry", "method.filter=optimal"], "method.filter: a multivariable plant takes m1m or none"),
     (["plant=quadruple_tank", "controller=pi"], "controller: plant quadruple_tank (minimum phase) is 2 × 2: choose"),
     (["plant=g1", "controller=pi_full"], "controller: a multivariable controller, and plant g1 has one loop"),
-    (["plant=wood_berry", "method.instrument=repeat"], "method.instrument: instruments are not offered"),
+    (["plant=wood_berry", "method.instrument=arx"], "method.instrument: instrument=arx is not offered for a multivariable"),
     (["plant=quadruple_tank", "plant.phase=sideways"], "plant.phase: expected one of minimum, nonminimum"),
     (["plant=wood_berry", "acquire.initial_params={KP_11: 1}"], "acquire.initial_params: expected gains"),
 ])
@@ -268,3 +268,62 @@ def test_a_deterministic_source_gives_one_experiment_per_input(run):
     frame = pd.read_csv(out / "experiment.csv")
     assert len(frame) == 1200
     assert (frame["u2"][:600] == 0).all() and (frame["u1"][600:] == 0).all() and frame["u1"][:600].abs().max() > 0
+
+
+def test_instruments_and_any_solver_on_the_stacked_regression():
+    """``problem()`` is one regression for every solver: least squares equals ``tune()``; with a
+    second experiment as instruments (``instrument=repeat``) θ equals pyvrft's design with y_iv
+    (relative 1e-6; y(0) = 0 as the conventions agree there) and differs from least squares; CMA-ES
+    in a box finds the least-squares optimum on the same batch cost, and a bound holds."""
+    import dataclasses
+
+    from methods.optim.cmaes import CMAES
+    from methods.optim.least_squares import LeastSquares
+
+    plant = wood_berry(noise_std=1.0)
+    ts = plant.sample_time
+    data = open_loop_experiment(plant, 1500, seed=2, hold=5)
+    y, y_iv = data.y.copy(), plant.open_loop(data.u, seed=99)
+    y[0], y_iv[0] = 0.0, 0.0  # (the first sample at rest)
+    data = dataclasses.replace(data, y=y, y_iv=y_iv)
+    models = [first_order(0.8, ts), first_order(0.85, ts)]
+    c = MIMOController.of(pid(ts, terms="PI"), 2, full=True)
+    ls = LeastSquares().solve(MultivariableVRFT(models).problem(data, c)).x
+    np.testing.assert_allclose(ls, MultivariableVRFT(models).tune(data, c), rtol=1e-10)
+    np.testing.assert_allclose(ls, _pyvrft_theta(data, c, models), rtol=1e-6)
+    iv = LeastSquares().solve(MultivariableVRFT(models, instrument="repeat").problem(data, c)).x
+    vrft = pytest.importorskip("vrft")
+    sc = lambda tf: signal.TransferFunction(tf.num_z, tf.den_z, dt=ts)
+    td = [[sc(models[i]) if i == j else 0 for j in range(2)] for i in range(2)]
+    lf = [[sc(models[i] * models[i].one_minus()) if i == j else 0 for j in range(2)] for i in range(2)]
+    cs = [[[[sc(b)] for b in el.basis] for el in row] for row in c.elements]
+    np.testing.assert_allclose(iv, vrft.design(data.u, data.y, y_iv, td, cs, lf).ravel(), rtol=1e-6)
+    assert np.max(np.abs(iv - ls) / np.abs(ls)) > 0.05
+    box = {"lb": [-0.5] * 8, "ub": [0.5] * 8}
+    found = CMAES(seed=0).solve(MultivariableVRFT(models, bounds=box).problem(data, c)).x
+    np.testing.assert_allclose(found, ls, rtol=1e-3, atol=1e-6)
+    held = LeastSquares().solve(MultivariableVRFT(models, bounds={"lb": {"KP_11": 0.2}}).problem(data, c)).x
+    assert held[0] == pytest.approx(0.2) and ls[0] < 0.2
+    with pytest.raises(ConfigError, match="method.instrument: a multivariable plant takes none or repeat"):
+        MultivariableVRFT(models, instrument="arx")
+
+
+def test_a_multivariable_run_s_experiment_tunes_again_as_recorded_data(run):
+    """experiment.csv (t, r1, r2, u1, u2, y1, y2, 17 digits) with its sidecar, read as
+    ``plant=recorded``: the same gains again; the verdict says nothing validates them; auto M and a
+    missing instrument column are refused naming the key."""
+    m = "method.reference_model={num: [1], den: [12, 1]}"
+    doc, out = run("plant=wood_berry", "method=vrft", "controller=pi_full", m)
+    assert doc["status"] == "ok"
+    path = out / "experiment.csv"
+    again, _ = run("plant=recorded", f"plant.path={path}", "plant.loop=open", "method=vrft", "controller=pi_full", m)
+    assert again["status"] == "ok" and again["verdict"] == "suspect", again
+    assert "no simulator and no prediction of a multivariable loop" in again["reasons"][0]
+    for k, v in doc["params"].items():
+        assert again["params"][k] == pytest.approx(v, rel=1e-9), k
+    assert again["metrics"]["J_V"] == pytest.approx(doc["metrics"]["J_V"], rel=1e-9)
+    for extra, match in ((["method=vrft"], "method.reference_model: auto scales M to a multivariable plant's own"),
+                         (["method=vrft", m, "method.instrument=repeat"], "method.instrument=repeat needs the columns")):
+        failed, _ = run("plant=recorded", f"plant.path={path}", "plant.loop=open", "controller=pi_full", *extra,
+                        expect_fail=True)
+        assert match in failed["error"], failed["error"]

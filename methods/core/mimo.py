@@ -167,13 +167,15 @@ def _realise_column(nums: np.ndarray, den: np.ndarray, n_out: int
 
 @dataclass(frozen=True, eq=False)
 class MIMOExperiment:
-    """One multivariable experiment: r, u, y of shape (N, n), sampling time ``ts``."""
+    """One multivariable experiment: r, u, y of shape (N, n), sampling time ``ts``; ``y_iv`` the
+    outputs of a second experiment with the same inputs and independent noise (instruments)."""
 
     ts: float
     r: np.ndarray
     u: np.ndarray
     y: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    y_iv: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         shapes = {name: np.shape(v) for name, v in (("r", self.r), ("u", self.u), ("y", self.y))}

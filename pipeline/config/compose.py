@@ -179,7 +179,8 @@ def build(cfg: DictConfig, settings: Settings, launch_dir: Path | None = None) -
     notes: list[str] = []
     spec = OmegaConf.select(cfg, "method.reference_model")
     if OmegaConf.is_dict(spec) and spec.get("auto") and spec.get("num") is None and spec.get("den") is None \
-            and not isinstance(plant, MIMOPlant):  # (a multivariable plant's M, one per output: pipeline.stages.mimo)
+            and not isinstance(plant, MIMOPlant) and not (recording is not None and recording.channels(launch_dir) > 1):
+        # (a multivariable plant's or record's M, one per output: pipeline.stages.mimo)
         resolved, how = auto_reference_model(OmegaConf.to_container(spec, resolve=True), settings, plant, factory,
                                              recording, launch_dir)
         cfg = cfg.copy()

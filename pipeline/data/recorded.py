@@ -2,7 +2,9 @@
 
 The file is a CSV with a header and columns ``t, r, u, y`` (seconds, reference, plant input,
 measured output), one row per sample at a constant sampling time, and optionally ``y_iv``: the
-output of a second experiment with the same input and independent noise, used as instrument.
+output of a second experiment with the same input and independent noise, used as instrument. A
+multivariable record has ``t, r1…rn, u1…un, y1…yn`` (optionally ``y_iv1…y_ivn``), as a
+multivariable run's ``experiment.csv``.
 A repeated experiment (the V-Tiger paper's DC motor: 50 runs for time-synchronous averaging) has
 a ``run`` column: the runs one after another, each with the same time column and reference. The
 pipeline writes its own repeated experiments in this form (``experiment.csv``, :func:`to_frame`), so a
@@ -23,6 +25,7 @@ import numpy as np
 from methods.core import checks
 from methods.core.errors import ConfigError, DataError
 from methods.core.experiment import Experiment
+from methods.core.mimo import MIMOExperiment
 from pipeline.data.files import read_columns, sample_time
 
 REQUIRED = ("t", "r", "u", "y")
@@ -104,7 +107,7 @@ class RecordedData:
             raise DataError(key, f"ts must be a positive number of seconds, got {ts!r}")
         return doc
 
-    def load(self, base_dir: Path | None = None) -> Experiment:
+    def load(self, base_dir: Path | None = None) -> Experiment | MIMOExperiment:
         """Read and check the file; return it as an :class:`Experiment`.
 
         Raises
@@ -118,8 +121,19 @@ class RecordedData:
             self._read["data", path] = self._load(path, base_dir)
         return self._read["data", path]
 
-    def _load(self, path: Path, base_dir: Path | None) -> Experiment:
+    def channels(self, base_dir: Path | None = None) -> int:
+        """How many loops the file holds: 1 for ``t, r, u, y``; n for a multivariable record's
+        ``t, r1…rn, u1…un, y1…yn`` (and ``y_iv1…`` for instruments), read from its header."""
+        path = self.resolved(base_dir)
+        if ("channels", path) not in self._read:
+            self._read["channels", path] = _channels(path)
+        return self._read["channels", path]
+
+    def _load(self, path: Path, base_dir: Path | None) -> Experiment | MIMOExperiment:
         key = str(path)
+        n = self.channels(base_dir)
+        if n > 1:
+            return self._load_mimo(path, n)
         arrays = read_columns(path, REQUIRED, OPTIONAL)
         meta = {"plant": self.name, "loop": self.loop, "source": key, "recorded": True}
         if "run" in arrays:
@@ -137,6 +151,23 @@ class RecordedData:
             raise DataError(str(sidecar_path(path)), f"says ts={ts:g} s, and the time column of {path.name} is sampled "
                                                      f"at {exp.ts:g} s: correct one of them")
         return exp
+
+    def _load_mimo(self, path: Path, n: int) -> MIMOExperiment:
+        """A multivariable record (the form ``experiment.csv`` of a multivariable run has)."""
+        key = str(path)
+        names = [f"{c}{i}" for c in ("r", "u", "y") for i in range(1, n + 1)]
+        arrays = read_columns(path, ["t", *names], [f"y_iv{i}" for i in range(1, n + 1)])
+        for col in (f"{c}{i}" for c in ("u", "y") for i in range(1, n + 1)):
+            if np.ptp(arrays[col]) == 0:
+                raise DataError(key, f"column {col} is constant ({arrays[col][0]:g} throughout): the record shows no "
+                                     "response to tune from")
+        iv = [arrays.get(f"y_iv{i}") for i in range(1, n + 1)]
+        if any(v is not None for v in iv) and not all(v is not None for v in iv):
+            raise DataError(key, f"instrument columns y_iv1 … y_iv{n}: some are missing")
+        stack = lambda c: np.column_stack([arrays[f"{c}{i}"] for i in range(1, n + 1)])
+        meta = {"plant": self.name, "loop": self.loop, "source": key, "recorded": True}
+        return MIMOExperiment(sample_time(arrays["t"], key), r=stack("r"), u=stack("u"), y=stack("y"), meta=meta,
+                              y_iv=np.column_stack(iv) if iv[0] is not None else None)
 
     @staticmethod
     def _repeated(arrays: dict[str, np.ndarray], key: str, meta: dict) -> Experiment:
@@ -167,6 +198,24 @@ class RecordedData:
         meta = dict(meta, repeats=len(rows))
         return Experiment(ts=ts, t=t0 - t0[0], r=r0, u=u_runs[0], y=y_runs[0], meta=meta, u_runs=u_runs,
                           y_runs=y_runs)
+
+
+def _channels(path: Path) -> int:
+    """1, or the n of the columns u1 … un of a multivariable record (its header only is read)."""
+    import pandas as pd
+
+    if not path.is_file():
+        return 1  # (the reader names the missing file)
+    try:
+        header = [str(c).strip() for c in pd.read_csv(path, nrows=0, skipinitialspace=True).columns]
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError):
+        return 1
+    if "u" in header or "u1" not in header:
+        return 1
+    n = 1
+    while f"u{n + 1}" in header:
+        n += 1
+    return n
 
 
 def sidecar_path(csv: Path) -> Path:

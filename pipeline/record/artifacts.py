@@ -75,15 +75,6 @@ def write_outputs(out_dir: Path, job: JobState, doc: Mapping[str, Any], error: s
     raises OSError (the run then fails, and its summary says so)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [write_json(out_dir / SUMMARY, doc)]
-    if job.mimo is not None and not error:
-        from pipeline.record import mimo
-
-        try:
-            return files + mimo.write(out_dir, job.mimo, figures, minimal)
-        except OSError:
-            raise
-        except Exception as err:  # (as below: a figure that cannot be drawn is a result not written)
-            raise OSError(f"{type(err).__name__}: {one_line(err)}") from err
     try:
         exp = job.raw
         if exp is not None and not minimal:

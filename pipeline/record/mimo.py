@@ -5,13 +5,15 @@ beside M on the diagonal). Each file is complete or absent."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from methods.core.errors import one_line
 from methods.core.mimo import MIMOExperiment
 from pipeline.data.files import atomic, write_csv
+from pipeline.data.recorded import sidecar, sidecar_path
+from pipeline.record.artifacts import SUMMARY, write_json
 from pipeline.stages.mimo import MIMORun
 
 
@@ -32,21 +34,39 @@ def controller_doc(run: MIMORun) -> dict:
             "reference_models": {f"M{i + 1}": m.to_dict() for i, m in enumerate(run.models)}}
 
 
-def write(out_dir: Path, run: MIMORun, figures: bool, minimal: bool) -> list[Path]:
-    """The run's files (see the module doc)."""
-    files = []
-    with atomic(out_dir / "controller.json") as tmp:
-        tmp.write_text(json.dumps(controller_doc(run), indent=2) + "\n")
-    files.append(out_dir / "controller.json")
+def write_outputs(out_dir: Path, run: MIMORun | None, doc: dict, error: str | None, figures: bool = True,
+                  minimal: bool = False) -> list[Path]:
+    """As :func:`pipeline.record.artifacts.write_outputs` for a multivariable run: summary.json
+    first, then (unless the run failed) its files; each complete or absent, any failure an OSError."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = [write_json(out_dir / SUMMARY, doc)]
+    if error or run is None:
+        return files
+    try:
+        return files + write(out_dir, run, figures, minimal, doc.get("controller"))
+    except OSError:
+        raise
+    except Exception as err:  # (a figure that cannot be drawn is a result not written, as a full disk is)
+        raise OSError(f"{type(err).__name__}: {one_line(err)}") from err
+
+
+def write(out_dir: Path, run: MIMORun, figures: bool, minimal: bool, controller: str | None = None) -> list[Path]:
+    """The run's files (see the module doc); ``experiment.csv``'s sidecar names the controller
+    group and the gains that took the data, so that the file can be tuned again as recorded data."""
+    files = [write_json(out_dir / "controller.json", controller_doc(run))]
     if minimal:
         return files
     files.append(write_csv(out_dir / "experiment.csv", columns(run.raw)))
-    val = columns(run.validation)
-    val.update({f"y_target{i + 1}": run.target[:, i] for i in range(run.target.shape[1])})
-    files.append(write_csv(out_dir / "validation.csv", val, digits=10))
+    initial = None if run.theta0 is None else run.controller.named(run.theta0)
+    files.append(write_json(sidecar_path(out_dir / "experiment.csv"), sidecar(run.raw, initial, controller)))
+    if run.validation is not None and run.target is not None:
+        val = columns(run.validation)
+        val.update({f"y_target{i + 1}": run.target[:, i] for i in range(run.target.shape[1])})
+        files.append(write_csv(out_dir / "validation.csv", val, digits=10))
     if figures:
         files.append(experiment_figure(out_dir / "experiment.png", run))
-        files.append(step_figure(out_dir / "step_matrix.png", run))
+        if run.step is not None:
+            files.append(step_figure(out_dir / "step_matrix.png", run))
     return files
 
 
@@ -89,6 +109,7 @@ def step_figure(path: Path, run: MIMORun) -> Path:
     """Y[i, j]: output i after a unit step of reference j, the tuned loop (M on the diagonal)."""
     plt = _pyplot()
     n = run.controller.n
+    assert run.step is not None
     steps = run.step.shape[0]
     t = np.arange(steps) * run.raw.ts
     fig, axes = plt.subplots(n, n, figsize=(5 * n, 2.8 * n), sharex=True, squeeze=False)

@@ -21,7 +21,7 @@ from pipeline.config import RunConfig
 from pipeline.config.compose import make_controller
 from pipeline.data.recorded import RecordedData
 from pipeline.stages.acquire import acquire, read_recorded
-from pipeline.stages.mimo import execute_mimo
+from pipeline.stages.mimo import execute_mimo, execute_mimo_recorded
 from pipeline.stages.prefilter import prefilter
 from pipeline.stages.state import JobState
 from pipeline.stages.tune import tune_offline, tune_online
@@ -77,6 +77,12 @@ def execute(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress 
                               instrument=method.requires_instrument)
         else:
             assert comps.recording is not None
+            if comps.recording.channels(launch_dir) > 1:
+                job.mimo = execute_mimo_recorded(comps.recording, launch_dir, comps.controller_factory, method,
+                                                 comps.solver, settings)
+                job.notes.extend(job.mimo.notes)
+                job.timings["total_time_s"] = time.perf_counter() - t_start
+                return
             job.raw = read_recorded(comps.recording, launch_dir, instrument=method.requires_instrument)
             job.controller = make_controller(comps.controller_factory, job.raw.ts)
             job.theta0, notes = recorded_theta(comps.recording, run, job.controller, launch_dir)

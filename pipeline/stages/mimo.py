@@ -29,21 +29,21 @@ from methods.core.mimo_loop import loop_figures, simulate_loop, tracking_cost
 from methods.core.transfer import DiscreteTF, tf_from_config
 from plants.mimo import MIMOPlant
 
-__all__ = ["MIMORun", "execute_mimo", "reference_models"]
+__all__ = ["MIMORun", "execute_mimo", "execute_mimo_recorded", "reference_models"]
 
 
 @dataclass
 class MIMORun:
-    """What the stages of a multivariable run produced."""
+    """What the stages of a multivariable run produced (no validation for recorded data)."""
 
     raw: MIMOExperiment
     controller: MIMOController
     models: tuple[DiscreteTF, ...]
     theta: np.ndarray
     theta0: np.ndarray | None
-    validation: MIMOExperiment
-    target: np.ndarray
-    step: np.ndarray
+    validation: MIMOExperiment | None
+    target: np.ndarray | None
+    step: np.ndarray | None
     metrics: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
@@ -64,17 +64,7 @@ def execute_mimo(plant: MIMOPlant, source: Any, factory: Any, method: Any, solve
         return models
 
     vrft = method.multivariable(resolve)  # (a method that cannot is refused here, naming method)
-    if solver is not None and solver.name not in ("least_squares",):
-        raise ConfigError("optimiser", f"multivariable VRFT solves its least-squares problems in closed form: "
-                                       f"optimiser={solver.name} is not offered for a multivariable plant")
-    try:
-        controller = factory(ts=plant.sample_time, n=plant.n)
-    except TypeError:
-        raise ConfigError("controller", f"plant {plant.name} is {plant.n} × {plant.n}: choose controller=pi_diagonal, "
-                                        "pid_diagonal, pi_full or pid_full") from None
-    if not isinstance(controller, MIMOController):
-        raise ConfigError("controller", f"plant {plant.name} is {plant.n} × {plant.n}: choose "
-                                        "controller=pi_diagonal, pid_diagonal, pi_full or pid_full")
+    controller = make_mimo_controller(factory, plant.sample_time, plant.n, plant.name)
     acq = settings.acquire
     theta0 = None
     if acq.initial_params is not None:
@@ -85,12 +75,14 @@ def execute_mimo(plant: MIMOPlant, source: Any, factory: Any, method: Any, solve
                      "rise times)")
     models = vrft.models_tf
     notes.extend(said_models)
-    raw, said = acquire_mimo(plant, source, controller, theta0, streams)
+    raw, said = acquire_mimo(plant, source, controller, theta0, streams, instrument=vrft.instrument == "repeat")
     notes.append(said)
     t0 = time.perf_counter()
-    theta = vrft.tune(raw, controller)
+    solution = solver.solve(vrft.problem(raw, controller, theta0))  # (least squares, or CMA-ES / PSO in bounds)
+    theta = np.asarray(solution.x, dtype=float)
     tune_time = time.perf_counter() - t0
-    metrics: dict[str, float] = {"J_V": vrft.cost(raw, controller, theta), "tune_time_s": tune_time}
+    metrics: dict[str, float] = {"J_V": vrft.cost(raw, controller, theta), "tune_time_s": tune_time,
+                                 "n_evals": float(solution.n_evals)}
     horizon = raw.n if source_is_random(source) else raw.n // plant.n
     val, target, step, figures = validate_mimo(plant, controller, theta, models, horizon)
     metrics.update(figures)
@@ -106,6 +98,57 @@ def execute_mimo(plant: MIMOPlant, source: Any, factory: Any, method: Any, solve
                 metrics["J0"] = float(np.sum(costs0))
     metrics["total_time_s"] = time.perf_counter() - t_start
     return MIMORun(raw, controller, models, theta, theta0, val, target, step, metrics, notes)
+
+
+def make_mimo_controller(factory: Any, ts: float, n: int, name: str) -> MIMOController:
+    """The controller group's n × n controller, refusing a single-loop one (naming ``controller``)."""
+    refusal = ConfigError("controller", f"plant {name} is {n} × {n}: choose controller=pi_diagonal, pid_diagonal, "
+                                        "pi_full or pid_full")
+    try:
+        controller = factory(ts=ts, n=n)
+    except TypeError:
+        raise refusal from None
+    if not isinstance(controller, MIMOController):
+        raise refusal
+    return controller
+
+
+def execute_mimo_recorded(recording: Any, launch_dir: Any, factory: Any, method: Any, solver: Any,
+                          settings: Any) -> MIMORun:
+    """Tune from a recorded multivariable experiment (``plant=recorded`` with columns r1…, u1…, y1…).
+
+    There is no simulator and no data-based prediction of a multivariable loop yet: the run gives
+    the gains and J_V, and its verdict says that nothing validates them."""
+    t_start = time.perf_counter()
+    data = recording.load(launch_dir)
+    key = str(data.meta["source"])
+
+    def resolve(spec: Any) -> tuple[DiscreteTF, ...]:
+        spec = dict(spec)
+        if spec.get("auto") and spec.get("num") is None and spec.get("den") is None:
+            raise ConfigError("method.reference_model", "auto scales M to a multivariable plant's own elements, and "
+                                                        "recorded data has no model: give num and den (every "
+                                                        "output's M)")
+        m = tf_from_config(spec, data.ts, key="method.reference_model")
+        return tuple(m for _ in range(data.channels))
+
+    vrft = method.multivariable(resolve)
+    controller = make_mimo_controller(factory, data.ts, data.channels, recording.name)
+    if vrft.instrument == "repeat" and data.y_iv is None:
+        raise ConfigError(key, "method.instrument=repeat needs the columns y_iv1 … in the data file")
+    gains, gains_key = recording.initial_gains(launch_dir)
+    acq = settings.acquire
+    if gains is None and acq.initial_params is not None:
+        gains, gains_key = acq.initial_params, acq.initial_params_key
+    theta0 = None if gains is None else check_gains(controller, gains, gains_key)
+    t0 = time.perf_counter()
+    solution = solver.solve(vrft.problem(data, controller, theta0))
+    theta = np.asarray(solution.x, dtype=float)
+    metrics = {"J_V": vrft.cost(data, controller, theta), "tune_time_s": time.perf_counter() - t0,
+               "n_evals": float(solution.n_evals), "total_time_s": time.perf_counter() - t_start}
+    notes = [f"recorded {data.channels} × {data.channels} data ({data.n} samples, {data.meta['loop']} loop): no "
+             "simulator and no prediction of a multivariable loop, so the tuned loop is not validated"]
+    return MIMORun(data, controller, vrft.models_tf, theta, theta0, None, None, None, metrics, notes)
 
 
 def check_gains(controller: MIMOController, gains: Any, key: str) -> np.ndarray:
@@ -125,8 +168,9 @@ def source_is_random(source: Any) -> bool:
 
 
 def acquire_mimo(plant: MIMOPlant, source: Any, controller: MIMOController, theta0: np.ndarray | None,
-                 streams: Any) -> tuple[MIMOExperiment, str]:
-    """The experiment (see the module doc) and the sentence that says how it was taken."""
+                 streams: Any, instrument: bool = False) -> tuple[MIMOExperiment, str]:
+    """The experiment (see the module doc) and the sentence that says how it was taken; with
+    ``instrument``, a second one with the same signals and independent noise (``y_iv``)."""
     n, ts = plant.n, plant.sample_time
     if source_is_random(source):
         seed = source.seed if isinstance(source.seed, np.random.SeedSequence) else np.random.SeedSequence(source.seed)
@@ -139,16 +183,19 @@ def acquire_mimo(plant: MIMOPlant, source: Any, controller: MIMOController, thet
         for j in range(n):
             signal[j * one.size:(j + 1) * one.size, j] = one
         how = f"one {source.name} experiment per input, one after another ({one.size} samples each)"
-    seed = streams.acquisition()
+    twice = " (twice, with independent noise: the instruments)" if instrument else ""
     if theta0 is None:
-        y = plant.open_loop(signal, seed)
-        data = MIMOExperiment(ts, r=signal, u=signal, y=y, meta={"loop": "open", "source": "data"})
-        return data, f"the experiment: open loop (no initial gains in acquire.initial_params), {how}"
-    y, u = plant.closed_loop(controller.matrix(theta0), signal, seed)
+        y = plant.open_loop(signal, streams.acquisition())
+        y_iv = plant.open_loop(signal, streams.instrument()) if instrument else None
+        data = MIMOExperiment(ts, r=signal, u=signal, y=y, meta={"loop": "open", "source": "data"}, y_iv=y_iv)
+        return data, f"the experiment: open loop (no initial gains in acquire.initial_params), {how}{twice}"
+    c0 = controller.matrix(theta0)
+    y, u = plant.closed_loop(c0, signal, streams.acquisition())
     if not np.all(np.isfinite(y)) or np.max(np.abs(y)) > 1e12:
         raise ConfigError("acquire.initial_params", "the initial controller does not stabilise the plant")
-    data = MIMOExperiment(ts, r=signal, u=u, y=y, meta={"loop": "closed", "source": "data"})
-    return data, f"the experiment: closed loop with the initial gains, the references {how}"
+    y_iv = plant.closed_loop(c0, signal, streams.instrument())[0] if instrument else None
+    data = MIMOExperiment(ts, r=signal, u=u, y=y, meta={"loop": "closed", "source": "data"}, y_iv=y_iv)
+    return data, f"the experiment: closed loop with the initial gains, the references {how}{twice}"
 
 
 def reference_models(spec: Any, plant: MIMOPlant) -> tuple[tuple[DiscreteTF, ...], str]:

@@ -214,11 +214,15 @@ def _evidence(found: dict, m: Mapping[str, float], method_name: str) -> None:
                                 "(no predicted J or settling time), so nothing shows the tuned loop is better")
 
 
-def judge_mimo(metrics: Mapping[str, float]) -> Verdict:
+def judge_mimo(metrics: Mapping[str, float], validated: bool = True) -> Verdict:
     """The verdict of a multivariable plant's run (:mod:`pipeline.stages.mimo`): ``unstable`` when a
     pole of the whole tuned loop lies outside the unit circle; ``suspect`` when a loop has not
     settled within the validation's horizon (its figures are unknown); ``no_better`` when J is not
-    below the initial controller's J0 (a closed-loop experiment); else ``improved``."""
+    below the initial controller's J0 (a closed-loop experiment); else ``improved``. Recorded data
+    (``validated`` false) is ``suspect``: nothing shows the tuned loop stable or better."""
+    if not validated:
+        return Verdict("suspect", ("recorded multivariable data: no simulator and no prediction of a multivariable "
+                                   "loop show the tuned loop stable or better; validate it on the plant",))
     if metrics.get("closed_loop_stable") != 1.0:
         return Verdict("unstable", (f"the tuned multivariable loop is unstable: closed-loop pole radius "
                                     f"{metrics.get('closed_loop_pole_radius', float('nan')):.6g} >= 1",))
