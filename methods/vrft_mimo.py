@@ -9,7 +9,10 @@ r̄ⱼ = Mⱼ⁻¹ yⱼ give the virtual errors ēⱼ = r̄ⱼ − yⱼ, and θ 
 
 linear in θ for Cᵢⱼ = Σ θᵢⱼ,ₗ βₗ: one least-squares problem per plant input i, over the
 elements of the controller's row i (only Cᵢᵢ for a decentralised controller). With L diagonal the
-rows decouple, and the stacked problem pyvrft solves is these n problems side by side.
+rows decouple, and the stacked problem pyvrft solves is these n problems side by side. A full M (a
+transfer matrix, coupling wanted in the loop's response) is inverted as one system
+(:meth:`methods.core.mimo.TransferMatrix.inverse_filter`); ``m1m`` then filters input i by
+Mᵢᵢ(1 − Mᵢᵢ).
 
 The virtual references are on one time grid: with dⱼ the relative degree of Mⱼ and D = max dⱼ,
 r̄ⱼ is known on k = −dⱼ … N − 1 − dⱼ (:class:`~methods.core.reference.ReferenceModel`), and every
@@ -25,7 +28,7 @@ import numpy as np
 
 from methods.core.bounds import Bounds
 from methods.core.errors import ConfigError, DataError
-from methods.core.mimo import MIMOController, MIMOExperiment
+from methods.core.mimo import MIMOController, MIMOExperiment, TransferMatrix
 from methods.core.problem import Problem, Regression, check_excitation
 from methods.core.reference import ReferenceModel
 from methods.core.transfer import DiscreteTF
@@ -52,24 +55,36 @@ class MultivariableVRFT:
 
     name = "vrft"
 
-    def __init__(self, reference_models: Sequence[DiscreteTF], filter: str = "m1m", instrument: str = "none",
-                 bounds: Mapping[str, Any] | None = None):
+    def __init__(self, reference_models: Sequence[DiscreteTF] | TransferMatrix, filter: str = "m1m",
+                 instrument: str = "none", bounds: Mapping[str, Any] | None = None):
         if instrument not in ("none", "repeat"):
             raise ConfigError("method.instrument", f"a multivariable plant takes none or repeat, got {instrument!r}")
         self.instrument = instrument
         self.bounds = bounds
         if filter not in FILTERS:
             raise ConfigError("method.filter", f"multivariable VRFT takes {' or '.join(FILTERS)}, got {filter!r}")
-        self.models = tuple(ReferenceModel(m, key=f"method.reference_model[{i}]")
-                            for i, m in enumerate(reference_models))
-        for m in self.models:
-            m.check_invertible()
+        self.full = reference_models if isinstance(reference_models, TransferMatrix) else None
+        diagonal = [row[i] for i, row in enumerate(self.full.rows)] if self.full is not None else reference_models
+        if any(m is None for m in diagonal):
+            raise ConfigError("method.reference_model", "every output needs its own Mii (a non-zero diagonal)")
+        self.models = tuple(ReferenceModel(m, key=f"method.reference_model[{i}]") for i, m in enumerate(diagonal))
+        if self.full is None:
+            for m in self.models:
+                m.check_invertible()
+        else:  # (the inverse of the whole matrix, checked once, on a single sample)
+            self.full.inverse_filter(np.zeros((1, self.full.shape[0])))
         self.filter = filter
 
     @property
     def models_tf(self) -> tuple[DiscreteTF, ...]:
-        """M₁ … Mₙ."""
+        """M₁ … Mₙ (of a full M: its diagonal)."""
         return tuple(m.tf for m in self.models)
+
+    def reference_output(self, r: np.ndarray) -> np.ndarray:
+        """M r (N, n): the outputs the tuned loop should give on references r."""
+        if self.full is not None:
+            return self.full.filter(r)
+        return np.column_stack([m.tf.filter(r[:, i]) for i, m in enumerate(self.models)])
 
     def filters(self) -> tuple[DiscreteTF | None, ...]:
         """L₁ … Lₙ (None: no filter)."""
@@ -80,6 +95,9 @@ class MultivariableVRFT:
         n_samples, n = y.shape
         if n != len(self.models):
             raise DataError("data", f"{n} outputs for {len(self.models)} reference models")
+        if self.full is not None:  # r̄ = M⁻¹ y of the whole matrix, on the grid of its delay
+            big_d = self.full.delay
+            return self.full.inverse_filter(y) - np.column_stack([on_grid(y[:, j], big_d) for j in range(n)]), big_d
         big_d = max(m.delay for m in self.models)
         out = np.empty_like(y, dtype=float)
         for j, m in enumerate(self.models):

@@ -241,6 +241,10 @@ def test_a_closed_loop_experiment_with_initial_gains_gives_j0(run):
     (["plant=wood_berry", "method.instrument=arx"], "method.instrument: instrument=arx is not offered for a multivariable"),
     (["plant=quadruple_tank", "plant.phase=sideways"], "plant.phase: expected one of minimum, nonminimum"),
     (["plant=wood_berry", "acquire.initial_params={KP_11: 1}"], "acquire.initial_params: expected gains"),
+    (["plant=g1", "method.reference_model.tf=[[{num: [1], den: [1, 1]}]]"],
+     "method.reference_model.tf: a matrix M is for a multivariable plant"),
+    (["plant=wood_berry", "method.reference_model.tf=[[{num: [1], den: [10, 1]}]]"],
+     "method.reference_model.tf: expected 2 × 2 for this plant, got 1 × 1"),
 ])
 def test_multivariable_bad_input_is_one_line_naming_the_key(run, capsys, overrides, match):
     doc, _ = run(*overrides, expect_fail=True)
@@ -327,3 +331,47 @@ def test_a_multivariable_run_s_experiment_tunes_again_as_recorded_data(run):
         failed, _ = run("plant=recorded", f"plant.path={path}", "plant.loop=open", "controller=pi_full", *extra,
                         expect_fail=True)
         assert match in failed["error"], failed["error"]
+
+
+def test_a_full_reference_model_equals_pyvrft_with_the_same_full_td():
+    """M with off-diagonal elements (a coupling the loop should have) is inverted as one system: θ
+    equals pyvrft's design with the same full Td, L = diag(Mᵢᵢ(1 − Mᵢᵢ)) and basis; an M whose
+    inverse is unstable is refused naming method.reference_model."""
+    vrft = pytest.importorskip("vrft")
+    plant = quadruple_tank(noise_std=0.0)
+    ts = plant.sample_time
+    data = open_loop_experiment(plant, 3000, seed=2, hold=30)
+    m11, m22 = first_order(0.97, ts), first_order(0.98, ts)
+    m12, m21 = first_order(0.9, ts) * 0.1, first_order(0.95, ts) * -0.05
+    full = TransferMatrix(((m11, m12), (m21, m22)), ts)
+    c = MIMOController.of(pid(ts, terms="PI"), 2, full=True)
+    ours = MultivariableVRFT(full).tune(data, c)
+    sc = lambda tf: signal.TransferFunction(tf.num_z, tf.den_z, dt=ts)
+    td = [[sc(m11), sc(m12)], [sc(m21), sc(m22)]]
+    lf = [[sc(m11 * m11.one_minus()), 0], [0, sc(m22 * m22.one_minus())]]
+    cs = [[[[sc(b)] for b in el.basis] for el in row] for row in c.elements]
+    theirs = vrft.design(data.u, data.y, data.y, td, cs, lf).ravel()
+    np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-9 * np.abs(theirs).max())
+    diagonal = MultivariableVRFT([m11, m22]).tune(data, c)
+    assert np.max(np.abs(ours - diagonal) / np.abs(diagonal)) > 0.01  # (the coupling asked for changes θ)
+    r = np.zeros((50, 2))
+    r[:, 0] = 1.0
+    np.testing.assert_allclose(full.inverse_filter(full.filter(r))[1:], r[:-1], atol=1e-9)  # M⁻¹ M r = r, a sample on
+    bad = TransferMatrix(((m11, m11), (m11, m11 * 1.0)), ts)  # (singular: no inverse)
+    with pytest.raises(ConfigError, match="method.reference_model: the leading coefficients"):
+        MultivariableVRFT(bad)
+
+
+def test_a_full_m_from_the_command_line(run):
+    """``method.reference_model.tf``: the whole M, coupling included, is the run's target (M r)."""
+    import pandas as pd
+
+    tf = "[[{num: [1], den: [60, 1]}, 0], [{num: [0.05, 0], den: [1600, 80, 1]}, {num: [1], den: [80, 1]}]]"
+    doc, out = run("plant=quadruple_tank", "method=vrft", "controller=pi_full", f"method.reference_model.tf={tf}")
+    assert doc["status"] == "ok" and doc["verdict"] == "improved", doc
+    assert "method.reference_model.tf: the given full 2 × 2 M" in doc["notes"]
+    val = pd.read_csv(out / "validation.csv")
+    m = TransferMatrix.from_config([[{"num": [1], "den": [60, 1]}, 0],
+                                    [{"num": [0.05, 0], "den": [1600, 80, 1]}, {"num": [1], "den": [80, 1]}]], ts=1.0)
+    np.testing.assert_allclose(val[["y_target1", "y_target2"]].to_numpy(), m.filter(val[["r1", "r2"]].to_numpy()),
+                               rtol=1e-8, atol=1e-10)

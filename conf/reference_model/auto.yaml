@@ -13,3 +13,6 @@ order: 2
 speed: 0.5
 discretisation: zoh
 inverse: causal
+# A multivariable plant's full M: rows of {num, den} (or 0), as plant.tf; null: one M per output
+# (auto, or num/den for every output)
+tf: null

@@ -93,6 +93,31 @@ class TransferMatrix:
         """(A, B, C, D) of the whole matrix (:func:`stack_state_space`)."""
         return stack_state_space(self.rows)
 
+    @property
+    def delay(self) -> int:
+        """The smallest delay (samples) of a non-zero element: the whole matrix's relative degree."""
+        return min(g.relative_degree for row in self.rows for g in row if g is not None)
+
+    def inverse_filter(self, y: np.ndarray, key: str = "method.reference_model") -> np.ndarray:
+        """w with G w = y: for G = z^{-d} G̃, G̃ biproper with an invertible leading matrix D̃, the
+        inverse system of G̃ (A − B D̃⁻¹C, B D̃⁻¹, −D̃⁻¹C, D̃⁻¹) run on y from rest, so that w(j) is
+        the input at time j − d (as :meth:`methods.core.reference.ReferenceModel.virtual_reference`
+        keeps a single M's grid). Refused, naming ``key``, where D̃ is singular (no causal inverse at
+        that delay) or the inverse is unstable (zeros of G outside the unit circle)."""
+        d = self.delay
+        shifted = tuple(tuple(None if g is None else DiscreteTF(g.b[d:], g.a, g.ts) for g in row) for row in self.rows)
+        a, b, c, dd = stack_state_space(shifted)
+        if np.linalg.cond(dd) > 1e12:
+            raise ConfigError(key, f"the leading coefficients of z^{d} M are singular: M has no causal inverse")
+        di = np.linalg.inv(dd)
+        ai = a - b @ di @ c
+        if ai.size and np.max(np.abs(np.linalg.eigvals(ai))) >= 1.0:
+            raise ConfigError(key, "M^-1 is unstable: M has transmission zeros on or outside the unit circle")
+        if not ai.size:
+            return np.asarray(y, dtype=float) @ di.T
+        _, w, _ = signal.dlsim((ai, b @ di, -di @ c, di, 1.0), np.asarray(y, dtype=float))
+        return w
+
 
 def _element(spec: Any, ts: float, key: str, discretisation: str) -> DiscreteTF | None:
     if spec is None or (isinstance(spec, int | float) and spec == 0):

@@ -179,7 +179,7 @@ def build(cfg: DictConfig, settings: Settings, launch_dir: Path | None = None) -
     notes: list[str] = []
     spec = OmegaConf.select(cfg, "method.reference_model")
     if OmegaConf.is_dict(spec) and spec.get("auto") and spec.get("num") is None and spec.get("den") is None \
-            and not isinstance(plant, MIMOPlant) and not (recording is not None and recording.channels(launch_dir) > 1):
+            and not (isinstance(plant, MIMOPlant) or (recording is not None and recording.channels(launch_dir) > 1)):
         # (a multivariable plant's or record's M, one per output: pipeline.stages.mimo)
         resolved, how = auto_reference_model(OmegaConf.to_container(spec, resolve=True), settings, plant, factory,
                                              recording, launch_dir)
@@ -188,6 +188,10 @@ def build(cfg: DictConfig, settings: Settings, launch_dir: Path | None = None) -
             cfg.method.reference_model = resolved
         notes.append(f"method.reference_model: auto gives {how}")
         log.info("%s", notes[-1])
+    multivariable = isinstance(plant, MIMOPlant) or (recording is not None and recording.channels(launch_dir) > 1)
+    if OmegaConf.is_dict(spec) and spec.get("tf") is not None and not multivariable:
+        raise ConfigError("method.reference_model.tf", "a matrix M is for a multivariable plant (plant=wood_berry, "
+                                                       "quadruple_tank, tf_mimo or a record with r1, u1, y1 …)")
     method = instantiate_group(cfg, "method")
     if not isinstance(method, (OfflineMethod, OnlineMethod)):
         raise ConfigError("method._target_", f"{type(method).__name__} is not a tuning method")

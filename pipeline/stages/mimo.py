@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from methods.core.errors import ConfigError
-from methods.core.mimo import MIMOController, MIMOExperiment
+from methods.core.mimo import MIMOController, MIMOExperiment, TransferMatrix
 from methods.core.mimo_loop import loop_figures, simulate_loop, tracking_cost
 from methods.core.transfer import DiscreteTF, tf_from_config
 from plants.mimo import MIMOPlant
@@ -58,7 +58,7 @@ def execute_mimo(plant: MIMOPlant, source: Any, factory: Any, method: Any, solve
     t_start = time.perf_counter()
     said_models: list[str] = []
 
-    def resolve(spec: Any) -> tuple[DiscreteTF, ...]:
+    def resolve(spec: Any) -> tuple[DiscreteTF, ...] | TransferMatrix:
         models, how = reference_models(spec, plant)
         said_models.append(how)
         return models
@@ -84,7 +84,7 @@ def execute_mimo(plant: MIMOPlant, source: Any, factory: Any, method: Any, solve
     metrics: dict[str, float] = {"J_V": vrft.cost(raw, controller, theta), "tune_time_s": tune_time,
                                  "n_evals": float(solution.n_evals)}
     horizon = raw.n if source_is_random(source) else raw.n // plant.n
-    val, target, step, figures = validate_mimo(plant, controller, theta, models, horizon)
+    val, target, step, figures = validate_mimo(plant, controller, theta, vrft.reference_output, horizon)
     metrics.update(figures)
     if figures.get("closed_loop_stable") == 1.0:
         costs = tracking_cost(val.y, target)
@@ -123,8 +123,10 @@ def execute_mimo_recorded(recording: Any, launch_dir: Any, factory: Any, method:
     data = recording.load(launch_dir)
     key = str(data.meta["source"])
 
-    def resolve(spec: Any) -> tuple[DiscreteTF, ...]:
+    def resolve(spec: Any) -> tuple[DiscreteTF, ...] | TransferMatrix:
         spec = dict(spec)
+        if spec.get("tf") is not None:
+            return full_model(spec, data.ts, data.channels)
         if spec.get("auto") and spec.get("num") is None and spec.get("den") is None:
             raise ConfigError("method.reference_model", "auto scales M to a multivariable plant's own elements, and "
                                                         "recorded data has no model: give num and den (every "
@@ -198,8 +200,8 @@ def acquire_mimo(plant: MIMOPlant, source: Any, controller: MIMOController, thet
     return data, f"the experiment: closed loop with the initial gains, the references {how}{twice}"
 
 
-def reference_models(spec: Any, plant: MIMOPlant) -> tuple[tuple[DiscreteTF, ...], str]:
-    """M₁ … Mₙ and the sentence that says how they were chosen.
+def reference_models(spec: Any, plant: MIMOPlant) -> tuple[tuple[DiscreteTF, ...] | TransferMatrix, str]:
+    """M₁ … Mₙ (or a full M, ``tf``: rows of transfer functions) and the sentence that says how.
 
     ``auto``: Mᵢ = z^{-(dᵢ − 1)}/(τᵢs + 1)^order sampled by ZOH, with dᵢ the delay of the plant's
     diagonal element Gᵢᵢ (samples, the hold's included) and τᵢ from the 63 % time of Gᵢᵢ's step
@@ -209,6 +211,9 @@ def reference_models(spec: Any, plant: MIMOPlant) -> tuple[tuple[DiscreteTF, ...
 
     spec = dict(spec)
     ts = plant.sample_time
+    if spec.get("tf") is not None:
+        full = full_model(spec, ts, plant.n)
+        return full, f"method.reference_model.tf: the given full {plant.n} × {plant.n} M"
     if not (spec.get("auto") and spec.get("num") is None and spec.get("den") is None):
         m = tf_from_config(spec, ts, key="method.reference_model")
         return tuple(m for _ in range(plant.n)), f"method.reference_model: the given M on each of the {plant.n} outputs"
@@ -235,7 +240,17 @@ def reference_models(spec: Any, plant: MIMOPlant) -> tuple[tuple[DiscreteTF, ...
                            + f" (each loop's delay, and its 63 % time divided by speed {speed:g})")
 
 
-def validate_mimo(plant: MIMOPlant, controller: MIMOController, theta: np.ndarray, models: tuple[DiscreteTF, ...],
+def full_model(spec: dict, ts: float, n: int) -> TransferMatrix:
+    """A full M from ``method.reference_model.tf``, n × n."""
+    full = TransferMatrix.from_config(spec["tf"], ts, key="method.reference_model.tf",
+                                      discretisation=spec.get("discretisation") or "zoh")
+    if full.shape != (n, n):
+        raise ConfigError("method.reference_model.tf", f"expected {n} × {n} for this plant, got {full.shape[0]} × "
+                                                       f"{full.shape[1]}")
+    return full
+
+
+def validate_mimo(plant: MIMOPlant, controller: MIMOController, theta: np.ndarray, reference_output: Any,
                   horizon: int) -> tuple[MIMOExperiment, np.ndarray, np.ndarray, dict[str, float]]:
     """The noise-free validation run (each reference stepped in turn for ``horizon`` samples), M r on
     it, the step-response matrix and the loop's figures."""
@@ -247,7 +262,7 @@ def validate_mimo(plant: MIMOPlant, controller: MIMOController, theta: np.ndarra
     r = np.zeros((horizon * n, n))
     for j in range(n):
         r[j * horizon:, j] = 1.0  # (reference j steps at the start of segment j and stays)
-    target = np.column_stack([m.filter(r[:, i]) for i, m in enumerate(models)])
+    target = reference_output(r)  # M r
     stable = figures.get("closed_loop_stable") == 1.0
     y, u = simulate_loop(plant.model, c, r) if stable else (np.full_like(r, np.nan), np.full_like(r, np.nan))
     step = step_matrix(plant.model, c, horizon) if stable else np.full((horizon, n, n), np.nan)
