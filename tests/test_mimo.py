@@ -375,3 +375,19 @@ def test_a_full_m_from_the_command_line(run):
                                     [{"num": [0.05, 0], "den": [1600, 80, 1]}, {"num": [1], "den": [80, 1]}]], ts=1.0)
     np.testing.assert_allclose(val[["y_target1", "y_target2"]].to_numpy(), m.filter(val[["r1", "r2"]].to_numpy()),
                                rtol=1e-8, atol=1e-10)
+
+
+def test_any_basis_per_element_from_the_command_line(run):
+    """``controller=basis_full`` with a basis of a gain, an integrator and a first-order lag: three
+    parameters in each of the four elements, and the gain-and-integrator basis is the PI again."""
+    lag = "{num: [1], den: [5, 1]}"
+    doc, _ = run("plant=wood_berry", "method=vrft", "controller=basis_full",
+                 f"controller.basis=[{{num: [1], den: [1]}}, {{num: [1], den: [1, 0]}}, {lag}]",
+                 "controller.names=[p, i, f]")
+    assert doc["status"] == "ok", doc
+    assert sorted(doc["params"]) == sorted(f"{k}_{i}{j}" for k in "pif" for i in (1, 2) for j in (1, 2))
+    pi, _ = run("plant=wood_berry", "method=vrft", "controller=basis_diagonal")
+    backward, _ = run("plant=wood_berry", "method=vrft", "controller=pi_diagonal")
+    # (the ZOH integrator ts/(z − 1) and the backward one ts/(1 − z⁻¹) differ by a delay: both fit the loop)
+    assert pi["metrics"]["closed_loop_stable"] == backward["metrics"]["closed_loop_stable"] == 1.0
+    assert sorted(pi["params"]) == ["theta0_11", "theta0_22", "theta1_11", "theta1_22"]

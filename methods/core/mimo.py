@@ -292,3 +292,20 @@ def mimo_pid(ts: float, n: int = 2, full: bool = False, form: str = "backward", 
     if n < 2:
         raise ConfigError("controller", f"a multivariable controller needs a plant with 2 or more loops, got {n}")
     return MIMOController.of(pid(ts, form=form, terms=terms, tau=tau, discretisation=discretisation), n, bool(full))
+
+
+#: The default element basis of ``controller=basis_diagonal | basis_full``: a gain and an integrator (a PI).
+DEFAULT_BASIS = ({"num": [1.0], "den": [1.0]}, {"num": [1.0], "den": [1.0, 0.0]})
+
+
+def mimo_basis(ts: float, n: int = 2, full: bool = False, basis: Sequence[Any] = DEFAULT_BASIS,
+               names: Sequence[str] | None = None, discretisation: str = "zoh") -> MIMOController:
+    """An n × n controller whose every element is Σ θₗ βₗ(z) over any ``basis`` of transfer functions
+    (each ``{num, den}`` or ``{num, den, ts}``, :func:`methods.core.controllers.basis`), on the
+    diagonal only or in every element; parameter names ``<name>_ij``."""
+    from methods.core.controllers import basis as element
+
+    n = int(n)
+    if n < 2:
+        raise ConfigError("controller", f"a multivariable controller needs a plant with 2 or more loops, got {n}")
+    return MIMOController.of(element(ts, basis, names, discretisation), n, bool(full))
