@@ -64,6 +64,7 @@ hydra:
         python -m pipeline plant=tf 'plant.num=[2]' 'plant.den=[10,7,1]' method=frit   your own transfer function
         python -m pipeline plant=recorded plant.path=examples/g1_step.csv    your own logged experiment (CSV)
         python -m pipeline -m experiment=table1                   Table 1 of the M-VRFT-D paper (21 jobs)
+        python -m pipeline plant=wood_berry controller=pi_full    multivariable VRFT of a full PI (2 x 2 column)
 
       Groups (GROUP=OPTION; the options are the YAML files of conf/GROUP):
       $APP_CONFIG_GROUPS

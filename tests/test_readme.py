@@ -166,7 +166,7 @@ def test_documented_sweeps_and_side_commands_run_as_written(tmp_path):
 
 def test_help_is_the_projects_and_its_examples_compose(monkeypatch, capsys):
     """``python -m pipeline --help`` (as the README shows it; the entry point ``python -m pipeline``
-    runs, in this process): what the tool does, every group with its options, and five examples,
+    runs, in this process): what the tool does, every group with its options, and six examples,
     each of which composes."""
     from helpers import entry_point
 
@@ -177,7 +177,7 @@ def test_help_is_the_projects_and_its_examples_compose(monkeypatch, capsys):
         options = sorted(p.stem for p in (ROOT / "conf" / group).glob("*.yaml"))
         assert f"\n{group}: {', '.join(options)}\n" in out, group
     examples = [line.strip() for line in out.split("Examples:\n")[1].split("\n\n")[0].splitlines()]
-    assert len(examples) == 5
+    assert len(examples) == 6
     for line in examples:
         argv = shlex.split(re.split(r"\s{3,}", line)[0])
         assert argv[:3] == ["python", "-m", "pipeline"], line
