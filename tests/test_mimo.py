@@ -391,3 +391,21 @@ def test_any_basis_per_element_from_the_command_line(run):
     # (the ZOH integrator ts/(z − 1) and the backward one ts/(1 − z⁻¹) differ by a delay: both fit the loop)
     assert pi["metrics"]["closed_loop_stable"] == backward["metrics"]["closed_loop_stable"] == 1.0
     assert sorted(pi["params"]) == ["theta0_11", "theta0_22", "theta1_11", "theta1_22"]
+
+
+def test_a_sweeps_table_shows_the_loops_j_and_the_coupling(run, tmp_path):
+    """The sweep's table (summary.md, summary.csv) of multivariable jobs has J per loop, the
+    coupling and min σ(I + L) beside the gains."""
+    import pandas as pd
+
+    from pipeline.tracking.sweep import JobOutcome, sweep_table
+
+    jobs = []
+    for k, controller in enumerate(("pi_diagonal", "pi_full")):
+        doc, _ = run("plant=wood_berry", "method=vrft", f"controller={controller}")
+        jobs.append(JobOutcome(f"{k}_controller={controller}", [f"controller={controller}"], doc))
+    sweep_table(jobs, ["controller"], tmp_path)
+    df = pd.read_csv(tmp_path / "summary.csv")
+    for col in ("J_1", "J_2", "coupling", "min_sv_i_plus_l", "KP_12"):
+        assert col in df.columns, col
+    assert df.loc[1, "coupling"] < df.loc[0, "coupling"]

@@ -22,6 +22,8 @@ log = logging.getLogger(__name__)
 
 #: Columns of a sweep's table besides the swept keys.
 TABLE_METRICS = ("J", "J0", "overshoot_pct", "settling_time_s", "gain_margin_db", "phase_margin_deg")
+#: A multivariable job's own columns (pipeline.stages.mimo): the loops' J, the coupling and the robustness figure.
+MIMO_METRICS = ("J_1", "J_2", "J_3", "coupling", "min_sv_i_plus_l")
 
 
 @dataclass(frozen=True)
@@ -142,7 +144,7 @@ def sweep_table(jobs: Iterable[JobOutcome], keys: list[str], sweep_dir: Path | N
                 chosen[k] = v
         row = {"job": job.name, **chosen, "status": job.doc.get("status"), "verdict": job.doc.get("verdict")}
         metrics = job.doc.get("metrics") or {}
-        row.update({k: metrics.get(k) for k in TABLE_METRICS if k in metrics})
+        row.update({k: metrics.get(k) for k in (*TABLE_METRICS, *MIMO_METRICS) if k in metrics})
         row.update(job.doc.get("params") or {})
         rows.append(row)
     if not rows:
