@@ -28,6 +28,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -61,13 +62,43 @@ def simulate_compiled(plant: Plant, tuner: Tuner, r: np.ndarray, seed: int | Non
     from pipeline.stages.kernels import online_loop as kernel  # (numba imported only here)
 
     r = np.ascontiguousarray(r, dtype=float)
-    kernel(r[:1], *p.values(), *t.values())  # (compiled or loaded from the cache before the clock starts)
+    first_call(kernel, r[:1], *p.values(), *t.values())  # (compiled or loaded before the clock starts)
     t0 = time.perf_counter()
     u, y, history = kernel(r, *p.values(), *t.values())
     elapsed = time.perf_counter() - t0
     tuner.history = history
     tuner.theta = [float(v) for v in history[-1]] if n else list(tuner.theta)
     return u, y, elapsed
+
+
+_READY: set[tuple[str, int]] = set()
+
+
+def first_call(kernel, *args):
+    """``kernel(*args)``; its first call in a process (which compiles it, or loads it from numba's
+    cache) holds a lock file beside the cache, so that processes started together (a sweep's
+    workers, the test suite's) compile it once and the others load it (about 7 s of CPU each
+    saved on a fresh install). Where the lock cannot be taken (no fcntl, a read-only folder) it
+    simply runs."""
+    key = (kernel.__name__, len(args))
+    if key in _READY:
+        return kernel(*args)
+    try:
+        import fcntl
+
+        from pipeline.stages import kernels
+
+        lock = open(Path(kernels.__file__).parent / "__pycache__" / "ddtune-kernels.lock", "w")  # noqa: SIM115 - held across the call
+    except (ImportError, OSError):
+        return kernel(*args)
+    with lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            out = kernel(*args)
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+    _READY.add(key)
+    return out
 
 
 #: The compiled loop of each plant kernel (:attr:`plants.base.Plant.kernel`) under a fixed controller.
@@ -86,7 +117,7 @@ def loop_compiled(plant: Plant, controller: LoopController | None, r: np.ndarray
     p = plant.kernel_spec(r.size)
     c = controller_spec(controller)
     loop = getattr(kernels, LOOPS[plant.kernel])
-    return loop(np.ascontiguousarray(r, dtype=float), *p.values(), *c.values())
+    return first_call(loop, np.ascontiguousarray(r, dtype=float), *p.values(), *c.values())
 
 
 def controller_spec(controller: LoopController | None) -> dict[str, object]:
