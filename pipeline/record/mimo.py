@@ -101,6 +101,8 @@ def experiment_figure(path: Path, run: MIMORun) -> Path:
         axes[i, 1].plot(t, run.raw.y[:, i], lw=0.8)
         axes[i, 1].set_ylabel(f"y{i + 1}")
     axes[0, 0].set_title(f"experiment ({run.raw.meta.get('loop', 'open')} loop): inputs")
+    for ax in axes[-1]:
+        ax.set_xlabel(f"t ({run.raw.meta.get('time_unit', 's')})")
     axes[0, 1].set_title("outputs")
     return _save(plt, fig, path)
 
@@ -123,5 +125,11 @@ def step_figure(path: Path, run: MIMORun) -> Path:
             ax.set_title(f"r{j + 1} → y{i + 1}", fontsize=9)
             ax.grid(alpha=0.3)
     coupling = run.metrics.get("coupling")
+    settled = [v for k, v in run.metrics.items() if k.startswith("settling_time_s_") and np.isfinite(v)]
+    if settled:  # (the responses up to three times the slowest loop's settling)
+        for ax in axes.ravel():
+            ax.set_xlim(0, min(t[-1], 3 * max(settled)))
+    for ax in axes[-1]:
+        ax.set_xlabel(f"t ({run.raw.meta.get('time_unit', 's')})")
     fig.suptitle("step responses of the tuned loop" + (f" (coupling {coupling:.3g})" if coupling is not None else ""))
     return _save(plt, fig, path)

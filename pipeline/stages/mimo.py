@@ -189,14 +189,16 @@ def acquire_mimo(plant: MIMOPlant, source: Any, controller: MIMOController, thet
     if theta0 is None:
         y = plant.open_loop(signal, streams.acquisition())
         y_iv = plant.open_loop(signal, streams.instrument()) if instrument else None
-        data = MIMOExperiment(ts, r=signal, u=signal, y=y, meta={"loop": "open", "source": "data"}, y_iv=y_iv)
+        data = MIMOExperiment(ts, r=signal, u=signal, y=y, meta={"loop": "open", "source": "data",
+                                                                 "time_unit": plant.time_unit}, y_iv=y_iv)
         return data, f"the experiment: open loop (no initial gains in acquire.initial_params), {how}{twice}"
     c0 = controller.matrix(theta0)
     y, u = plant.closed_loop(c0, signal, streams.acquisition())
     if not np.all(np.isfinite(y)) or np.max(np.abs(y)) > 1e12:
         raise ConfigError("acquire.initial_params", "the initial controller does not stabilise the plant")
     y_iv = plant.closed_loop(c0, signal, streams.instrument())[0] if instrument else None
-    data = MIMOExperiment(ts, r=signal, u=u, y=y, meta={"loop": "closed", "source": "data"}, y_iv=y_iv)
+    data = MIMOExperiment(ts, r=signal, u=u, y=y, meta={"loop": "closed", "source": "data",
+                                                        "time_unit": plant.time_unit}, y_iv=y_iv)
     return data, f"the experiment: closed loop with the initial gains, the references {how}{twice}"
 
 
