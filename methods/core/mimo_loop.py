@@ -65,21 +65,23 @@ def step_matrix(g: TransferMatrix, c: TransferMatrix, n: int) -> np.ndarray:
     return out
 
 
-def loop_figures(g: TransferMatrix, c: TransferMatrix, n: int, points: int = 2000) -> dict[str, float]:
+def loop_figures(g: TransferMatrix, c: TransferMatrix, n: int, points: int = 2000,
+                 step: np.ndarray | None = None) -> dict[str, float]:
     """The figures of the loop of G and C over a step horizon of ``n`` samples.
 
     ``closed_loop_stable``, ``closed_loop_pole_radius``; per loop i (1-based, suffix ``_i``) the
     diagonal step figures ``overshoot_pct_i``, ``settling_time_s_i``, ``rise_time_s_i`` against
     the loop's steady state, the loop-at-a-time ``gain_margin_db_i`` and ``phase_margin_deg_i``;
     the coupling ``coupling_ij`` (peak |y_i| after a unit step of r_j, i ≠ j) and its largest,
-    ``coupling``; ``min_sv_i_plus_l`` (see the module doc)."""
+    ``coupling``; ``min_sv_i_plus_l`` (see the module doc). ``step``: the loop's step matrix over
+    the horizon, where the caller has it (:func:`step_matrix`)."""
     poles = loop_poles(g, c)
     radius = float(np.max(np.abs(poles))) if poles.size else 0.0
     out: dict[str, float] = {"closed_loop_stable": float(radius < 1.0), "closed_loop_pole_radius": radius}
     if radius >= 1.0:
         return out
     ts, k = g.ts, g.shape[0]
-    y = step_matrix(g, c, n)
+    y = step_matrix(g, c, n) if step is None else step
     t = np.arange(n) * ts
     final = _steady_state(g, c)
     for i in range(k):

@@ -256,17 +256,17 @@ def validate_mimo(plant: MIMOPlant, controller: MIMOController, theta: np.ndarra
                   horizon: int) -> tuple[MIMOExperiment, np.ndarray, np.ndarray, dict[str, float]]:
     """The noise-free validation run (each reference stepped in turn for ``horizon`` samples), M r on
     it, the step-response matrix and the loop's figures."""
-    from methods.core.mimo_loop import step_matrix
+    from methods.core.mimo_loop import loop_poles, step_matrix
 
     n, ts = plant.n, plant.sample_time
     c = controller.matrix(theta)
-    figures = loop_figures(plant.model, c, horizon)
+    stable = bool(np.max(np.abs(loop_poles(plant.model, c)), initial=0.0) < 1.0)
+    step = step_matrix(plant.model, c, horizon) if stable else np.full((horizon, n, n), np.nan)
+    figures = loop_figures(plant.model, c, horizon, step=step if stable else None)
     r = np.zeros((horizon * n, n))
     for j in range(n):
         r[j * horizon:, j] = 1.0  # (reference j steps at the start of segment j and stays)
     target = reference_output(r)  # M r
-    stable = figures.get("closed_loop_stable") == 1.0
     y, u = simulate_loop(plant.model, c, r) if stable else (np.full_like(r, np.nan), np.full_like(r, np.nan))
-    step = step_matrix(plant.model, c, horizon) if stable else np.full((horizon, n, n), np.nan)
     return MIMOExperiment(ts, r=r, u=np.nan_to_num(u), y=np.nan_to_num(y), meta={"validation": True}), target, step, \
         figures
