@@ -157,16 +157,14 @@ class MultivariableVRFT:
             x0 = np.clip(x0, bounds.lb, bounds.ub)  # (no initial controller: the box's nearest point to 0)
         return Problem(self.name, names, x0, bounds=bounds, regression=reg)
 
-    def cost(self, data: MIMOExperiment, controller: MIMOController, theta: np.ndarray) -> float:
-        """J_V(θ) / N."""
-        parts = []
-        at = 0
-        for phi, target in self.rows(data, controller):
-            width = phi.shape[1]
-            parts.append(target - phi @ theta[at:at + width])
-            at += width
-        res = np.concatenate(parts)
-        return float(res @ res) / data.n
+    @staticmethod
+    def criterion(problem: Problem, theta: np.ndarray, n_samples: int) -> float:
+        """J_V(θ) / N of a :meth:`problem` (its regression's residual over the experiment's N
+        samples, every input's rows summed)."""
+        assert problem.regression is not None
+        res = problem.regression.target - problem.regression.phi @ np.asarray(theta, dtype=float)
+        return float(res @ res) / n_samples
+
 
 
 def _stack(rows: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:

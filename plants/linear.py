@@ -57,7 +57,7 @@ class LinearPlant(Plant):
                  name: str = "tf", delay_s: float = 0.0):
         self.name = str(name)
         self.sample_time = checks.positive(sample_time, "sample_time", unit="seconds")
-        self.delay = _delay_samples(delay_s, self.sample_time)
+        self.delay = checks.delay_samples(delay_s, self.sample_time)
         spec = {"num": num, "den": den, "ts": ts}
         if ts is None and not MIN_SAMPLE_TIME <= self.sample_time <= MAX_SAMPLE_TIME:
             raise ConfigError("sample_time", f"{self.sample_time:g} s is outside [{MIN_SAMPLE_TIME:g}, "
@@ -167,18 +167,6 @@ def _realisation(spec: dict, ts: float, discretisation: str, model: DiscreteTF):
 
 #: The sampling times (s) at which a continuous plant model is discretised.
 MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-7, 1e4
-
-
-def _delay_samples(delay_s, ts: float) -> int:
-    """``delay_s`` as a whole number of samples (an error naming ``delay_s`` otherwise)."""
-    v = checks.nonnegative(delay_s, "delay_s", unit="seconds")
-    d = int(round(v / ts))
-    if d > checks.LIMITS["delay_samples"]:
-        raise ConfigError("delay_s", f"{delay_s} s is {d:,} samples of {ts} s, above the limit of "
-                                     f"{checks.LIMITS['delay_samples']:,} (choose a longer sample_time)")
-    if abs(d * ts - v) > 1e-9 * max(1.0, v):
-        raise ConfigError("delay_s", f"{delay_s} s is not a whole number of samples of {ts} s")
-    return d
 
 
 def _delayed(ss, d: int):

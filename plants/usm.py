@@ -231,15 +231,8 @@ class UltrasonicMotor(Plant):
         # the encoder sits behind the shaft coupling's resonance, if any (strictly proper: state only)
         return self._theta if self._coupling is None else self._coupling.output
 
-    def actuate(self, u: float) -> float:
-        """The phase difference the driver applies: limited to ±input_limit, in steps of input_quantum."""
-        u = min(max(u, -self.input_limit), self.input_limit)
-        if self.input_quantum:
-            u = self.input_quantum * round(u / self.input_quantum)
-        return u
-
     def apply(self, u: float) -> float:
-        # (actuate() and loaded() inlined, the settings read once: this runs every sample)
+        # (the driver's limit and steps, and loaded(), inline, the settings read once: this runs every sample)
         lim, quantum = self.input_limit, self.input_quantum
         ua = min(max(float(u), -lim), lim)
         if quantum:

@@ -47,7 +47,7 @@ def test_wood_berry_elements_have_their_delays_and_gains():
 
 
 def test_transfer_matrix_errors_name_the_element():
-    with pytest.raises(ConfigError, match=r"plant.tf\[1\]\[0\].delay_s: must be a non-negative multiple"):
+    with pytest.raises(ConfigError, match=r"plant.tf\[1\]\[0\].delay_s: 0.5 s is not a whole number of samples of 1.0 s"):
         TransferMatrix.from_config([[{"num": [1], "den": [1, 1]}, 0], [{"num": [1], "den": [1, 1], "delay_s": 0.5}, 0]],
                                    ts=1.0)
     with pytest.raises(ConfigError, match="rows of different lengths"):

@@ -84,6 +84,19 @@ LIMITS = {
 }
 
 
+def delay_samples(delay_s: Any, ts: float, key: str = "delay_s") -> int:
+    """``delay_s`` as a whole number of samples of ``ts``, within ``LIMITS["delay_samples"]`` (an
+    error naming ``key`` otherwise)."""
+    v = nonnegative(delay_s, key, unit="seconds")
+    d = int(round(v / ts))
+    if d > LIMITS["delay_samples"]:
+        raise ConfigError(key, f"{delay_s} s is {d:,} samples of {ts} s, above the limit of "
+                               f"{LIMITS['delay_samples']:,} (choose a longer sample_time)")
+    if abs(d * ts - v) > 1e-9 * max(1.0, v):
+        raise ConfigError(key, f"{delay_s} s is not a whole number of samples of {ts} s")
+    return d
+
+
 def samples(n: float, key: str, said: str) -> None:
     """Refuse ``n`` samples beyond ``LIMITS["samples"]``, with ``said`` telling how they add up
     (``"1e+09 s is 100,000,000,000 samples"``)."""

@@ -104,23 +104,7 @@ class LinearController:
 
     def check_theta(self, theta: ArrayLike | Mapping[str, float], key: str = "theta") -> np.ndarray:
         """Return θ as an array, from a list or a name→value mapping, checking its length and names."""
-        if isinstance(theta, Mapping):
-            unknown = [k for k in theta if k not in self.names]
-            missing = [k for k in self.names if k not in theta]
-            if unknown or missing:
-                raise ConfigError(key, f"expected gains {list(self.names)}; "
-                                       + (f"unknown {unknown} " if unknown else "")
-                                       + (f"missing {missing}" if missing else ""))
-            theta = [theta[k] for k in self.names]
-        try:
-            arr = np.asarray(theta, dtype=float)
-        except (TypeError, ValueError):
-            raise ConfigError(key, f"expected {self.n_params} numbers, got {theta!r}") from None
-        if arr.shape != (self.n_params,):
-            raise ConfigError(key, f"expected {self.n_params} values ({', '.join(self.names)}), got shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ConfigError(key, f"gains must be finite, got {arr.tolist()}")
-        return arr
+        return gains_vector(theta, self.names, key)
 
     def named(self, theta: ArrayLike) -> dict[str, float]:
         """θ as a name → value map."""
@@ -134,6 +118,28 @@ class LinearController:
             "transfer_function": self.tf(theta).to_dict(),
             "basis": [b.to_dict() for b in self.basis],
         }
+
+
+def gains_vector(theta: ArrayLike | Mapping[str, float], names: Sequence[str], key: str = "theta") -> np.ndarray:
+    """θ as an array in the order of ``names``, from a list or a name→value mapping, refusing
+    unknown, missing or non-finite gains and a wrong length (errors naming ``key``)."""
+    if isinstance(theta, Mapping):
+        unknown = [k for k in theta if k not in names]
+        missing = [k for k in names if k not in theta]
+        if unknown or missing:
+            raise ConfigError(key, f"expected gains {list(names)}; "
+                                   + (f"unknown {unknown} " if unknown else "")
+                                   + (f"missing {missing}" if missing else ""))
+        theta = [theta[k] for k in names]
+    try:
+        arr = np.asarray(theta, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"expected {len(names)} numbers, got {theta!r}") from None
+    if arr.shape != (len(names),):
+        raise ConfigError(key, f"expected {len(names)} values ({', '.join(names)}), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(key, f"gains must be finite, got {arr.tolist()}")
+    return arr
 
 
 def _common_denominator(basis: Sequence[DiscreteTF]) -> tuple[np.ndarray, np.ndarray]:

@@ -25,7 +25,9 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
-from methods.core.controllers import LinearController
+from methods.core import checks
+from methods.core.controllers import LinearController, gains_vector, pid
+from methods.core.controllers import basis as basis_controller
 from methods.core.errors import ConfigError, DataError
 from methods.core.transfer import DiscreteTF, tf_from_config
 
@@ -126,15 +128,7 @@ def _element(spec: Any, ts: float, key: str, discretisation: str) -> DiscreteTF 
         return spec
     if not hasattr(spec, "get"):
         raise ConfigError(key, f"expected a transfer function {{num, den, delay_s}} or 0, got {spec!r}")
-    delay_s = spec.get("delay_s", 0.0) or 0.0
-    try:
-        delay_s = float(delay_s)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{key}.delay_s", f"expected seconds, got {delay_s!r}") from None
-    d = round(delay_s / ts)
-    if delay_s < 0 or abs(d * ts - delay_s) > 1e-9 * max(1.0, delay_s):
-        raise ConfigError(f"{key}.delay_s", f"must be a non-negative multiple of the sampling time {ts:g} s, "
-                                            f"got {delay_s:g}")
+    d = checks.delay_samples(spec.get("delay_s", 0.0) or 0.0, ts, f"{key}.delay_s")
     tf = tf_from_config({k: v for k, v in spec.items() if k != "delay_s"}, ts, key=key, discretisation=discretisation)
     return DiscreteTF(np.concatenate([np.zeros(d), tf.b]), tf.a, ts) if d else tf
 
@@ -252,11 +246,13 @@ class MIMOController:
     def n_params(self) -> int:
         return len(self.names)
 
+    def check_theta(self, theta: Any, key: str = "theta") -> np.ndarray:
+        """θ as an array, from a list or named gains (``KP_11`` …), checked as a single loop's."""
+        return gains_vector(theta, self.names, key)
+
     def split(self, theta: np.ndarray) -> list[list[np.ndarray | None]]:
         """θ as one vector per element, in pyvrft's order (row by row)."""
-        theta = np.asarray(theta, dtype=float)
-        if theta.shape != (self.n_params,):
-            raise ConfigError("theta", f"expected {self.n_params} gains {list(self.names)}, got shape {theta.shape}")
+        theta = self.check_theta(theta)
         out, at = [], 0
         for row in self.elements:
             parts: list[np.ndarray | None] = []
@@ -286,12 +282,7 @@ def mimo_pid(ts: float, n: int = 2, full: bool = False, form: str = "backward", 
     """An n × n controller of PID (or PI: ``terms``) elements in one of the papers' forms
     (:func:`methods.core.controllers.pid`): on the diagonal only (decentralised, ``full=False``)
     or in every element (``full=True``)."""
-    from methods.core.controllers import pid
-
-    n = int(n)
-    if n < 2:
-        raise ConfigError("controller", f"a multivariable controller needs a plant with 2 or more loops, got {n}")
-    return MIMOController.of(pid(ts, form=form, terms=terms, tau=tau, discretisation=discretisation), n, bool(full))
+    return _square(pid(ts, form=form, terms=terms, tau=tau, discretisation=discretisation), n, full)
 
 
 #: The default element basis of ``controller=basis_diagonal | basis_full``: a gain and an integrator (a PI).
@@ -303,9 +294,12 @@ def mimo_basis(ts: float, n: int = 2, full: bool = False, basis: Sequence[Any] =
     """An n × n controller whose every element is Σ θₗ βₗ(z) over any ``basis`` of transfer functions
     (each ``{num, den}`` or ``{num, den, ts}``, :func:`methods.core.controllers.basis`), on the
     diagonal only or in every element; parameter names ``<name>_ij``."""
-    from methods.core.controllers import basis as element
+    return _square(basis_controller(ts, basis, names, discretisation), n, full)
 
+
+def _square(element: LinearController, n: int, full: bool) -> MIMOController:
+    """``element`` on the diagonal of an n × n controller, or everywhere (``full``)."""
     n = int(n)
     if n < 2:
         raise ConfigError("controller", f"a multivariable controller needs a plant with 2 or more loops, got {n}")
-    return MIMOController.of(element(ts, basis, names, discretisation), n, bool(full))
+    return MIMOController.of(element, n, bool(full))

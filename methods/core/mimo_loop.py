@@ -12,6 +12,8 @@ stated beside them).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy import signal
 
@@ -20,8 +22,10 @@ from methods.core.mimo import TransferMatrix
 from methods.core.step import step_figures
 
 
+@lru_cache(maxsize=16)
 def loop_state_space(g: TransferMatrix, c: TransferMatrix) -> tuple[np.ndarray, ...]:
-    """(A, B, C, D) of the closed loop from r to (y, u), G strictly proper.
+    """(A, B, C, D) of the closed loop from r to (y, u), G strictly proper, read-only (kept for the
+    few loops in use: the poles, step matrix, steady state and runs of one loop share it).
 
     x⁺ = A x + B u, y = C x;  x_c⁺ = A_c x_c + B_c e, u = C_c x_c + D_c e, e = r − y."""
     a, b, cy, _ = g.state_space()
@@ -32,6 +36,8 @@ def loop_state_space(g: TransferMatrix, c: TransferMatrix) -> tuple[np.ndarray, 
     out_c = np.vstack([np.hstack([cy, np.zeros((cy.shape[0], m))]), np.hstack([-dc @ cy, cc])])
     out_d = np.vstack([np.zeros_like(dc), dc])
     assert big_a.shape == (n + m, n + m)
+    for matrix in (big_a, big_b, out_c, out_d):
+        matrix.setflags(write=False)
     return big_a, big_b, out_c, out_d
 
 

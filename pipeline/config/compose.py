@@ -235,8 +235,7 @@ def auto_reference_model(spec: dict[str, Any], settings: Settings, plant: Plant 
     divided by ``speed``. The note returned says which.
     """
     key = "method.reference_model"
-    order = checks.whole(spec.get("order", 2), f"{key}.order", 1)
-    speed = checks.positive(spec.get("speed", 1.0), f"{key}.speed")
+    order, speed = auto_settings(spec)
     if recording is not None:
         exp = recording.load(launch_dir)
         t63, loop = _periodic_time_to_63(exp), "the recorded loop's mean response to the reference's largest edge"
@@ -269,18 +268,30 @@ def auto_reference_model(spec: dict[str, Any], settings: Settings, plant: Plant 
             loop = "the initial loop"
     else:
         plant.require_open_loop_stable("acquire.loop")
-    t63 = _time_to_63(g)
+    t63 = time_to_63(g)
     if t63 is None:
         raise ConfigError(key, f"auto: the step response of {loop} does not settle (unstable or integrating): "
                                "give M as num and den")
     return _critically_damped(spec, t63, order, speed, loop)
 
 
-def _critically_damped(spec: dict, t63: float, order: int, speed: float, loop: str) -> tuple[dict[str, Any], str]:
-    """1/(τs + 1)ⁿ whose step response reaches 63 % at ``t63 / speed``."""
+def auto_settings(spec: dict) -> tuple[int, float]:
+    """``order`` and ``speed`` of ``reference_model: auto``, checked."""
+    key = "method.reference_model"
+    order = checks.whole(spec.get("order", 2), f"{key}.order", 1)
+    return order, checks.positive(spec.get("speed", 1.0), f"{key}.speed")
+
+
+def critically_damped_tau(t63: float, order: int, speed: float) -> float:
+    """τ of 1/(τs + 1)ⁿ whose step response reaches 63 % at ``t63 / speed``."""
     from scipy.special import gammaincinv
 
-    tau = t63 / float(gammaincinv(order, 1 - np.exp(-1))) / speed
+    return t63 / float(gammaincinv(order, 1 - np.exp(-1))) / speed
+
+
+def _critically_damped(spec: dict, t63: float, order: int, speed: float, loop: str) -> tuple[dict[str, Any], str]:
+    """1/(τs + 1)ⁿ whose step response reaches 63 % at ``t63 / speed``."""
+    tau = critically_damped_tau(t63, order, speed)
     den = np.poly1d([tau, 1.0]) ** order
     resolved = {"num": [1.0], "den": [float(c) for c in den.coeffs], "ts": None,
                 "discretisation": spec.get("discretisation", "zoh"), "inverse": spec.get("inverse", "causal")}
@@ -336,7 +347,7 @@ def _recorded_time_to_63(exp) -> float | None:
     return float(hit[0] * exp.ts) if hit.size else None
 
 
-def _time_to_63(g) -> float | None:
+def time_to_63(g) -> float | None:
     """The first time the step response of a stable ``g`` reaches 63 % of its final value."""
     if not g.is_stable():
         return None

@@ -67,10 +67,10 @@ def run_summary(doc: Mapping[str, Any], out_dir: Path, link: str) -> str:
             figs.append(f"{label} {number(m[key], 3)} {unit}{initial}")
     if figs:
         lines.append(", ".join(figs))
-    unit = next((n.split()[3].rstrip(",") for n in doc.get("notes") or [] if n.startswith("times are in ")), "s")
-    loops = mimo_lines(m, unit)
-    if loops:
-        lines.extend(loops)
+    if "coupling" in m:  # (a multivariable run, whose stage module is loaded already)
+        from pipeline.stages.mimo import time_unit_of
+
+        lines.extend(mimo_lines(m, time_unit_of(doc.get("notes"))))
     said = next((n.split(" — ")[0] for n in doc.get("notes") or [] if n.startswith("predicted ")), None)
     if said:
         covered = {1.0: " (the validated truth lies in the bands)",

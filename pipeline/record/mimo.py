@@ -11,9 +11,10 @@ import numpy as np
 
 from methods.core.errors import one_line
 from methods.core.mimo import MIMOExperiment
-from pipeline.data.files import atomic, write_csv
+from pipeline.data.files import write_csv
 from pipeline.data.recorded import sidecar, sidecar_path
 from pipeline.record.artifacts import SUMMARY, write_json
+from pipeline.record.plots import pyplot, save
 from pipeline.stages.mimo import MIMORun
 
 
@@ -70,28 +71,9 @@ def write(out_dir: Path, run: MIMORun, figures: bool, minimal: bool, controller:
     return files
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(plt, fig, path: Path) -> Path:
-    try:
-        with atomic(path) as tmp:
-            fig.tight_layout()
-            fig.savefig(tmp, dpi=72, format="png")
-    finally:
-        plt.close(fig)
-    return path
-
-
 def experiment_figure(path: Path, run: MIMORun) -> Path:
     """Each input and output of the experiment, one row per channel."""
-    plt = _pyplot()
+    plt = pyplot()
     n = run.raw.channels
     fig, axes = plt.subplots(n, 2, figsize=(11, 2.6 * n), sharex=True, squeeze=False)
     t = run.raw.t
@@ -104,12 +86,12 @@ def experiment_figure(path: Path, run: MIMORun) -> Path:
     for ax in axes[-1]:
         ax.set_xlabel(f"t ({run.raw.meta.get('time_unit', 's')})")
     axes[0, 1].set_title("outputs")
-    return _save(plt, fig, path)
+    return save(plt, fig, path)
 
 
 def step_figure(path: Path, run: MIMORun) -> Path:
     """Y[i, j]: output i after a unit step of reference j, the tuned loop (M on the diagonal)."""
-    plt = _pyplot()
+    plt = pyplot()
     n = run.controller.n
     assert run.step is not None
     steps = run.step.shape[0]
@@ -132,4 +114,4 @@ def step_figure(path: Path, run: MIMORun) -> Path:
     for ax in axes[-1]:
         ax.set_xlabel(f"t ({run.raw.meta.get('time_unit', 's')})")
     fig.suptitle("step responses of the tuned loop" + (f" (coupling {coupling:.3g})" if coupling is not None else ""))
-    return _save(plt, fig, path)
+    return save(plt, fig, path)

@@ -24,17 +24,23 @@ from pipeline.stages.state import JobState
 LEGEND = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 8, "frameon": False}
 
 
-def _figure(rows: int):
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (imported only by a run that draws)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _figure(rows: int):
+    plt = pyplot()
     fig, axes = plt.subplots(rows, 1, figsize=(10, 2.7 * rows), sharex=True, squeeze=False)
     return plt, fig, axes[:, 0]
 
 
-def _save(plt, fig, path: Path) -> Path:
+def save(plt, fig, path: Path) -> Path:
     """Save atomically (:func:`~pipeline.data.files.atomic`): a full disk leaves no half figure."""
     try:
         with atomic(path) as tmp:
@@ -167,7 +173,7 @@ def plot_prediction(path: Path, ts: float, pred: Prediction, true_y: np.ndarray 
     for a in ax:
         a.legend(**LEGEND)
     ax[0].set_title("\n".join([title, *textwrap.wrap(prediction_notes(pred)[0].split(" — ")[0], 110)]), fontsize=9)
-    return _save(plt, fig, path)
+    return save(plt, fig, path)
 
 
 def plot_experiment(path: Path, t, r, u, y, title: str, y_unit: str = "", u_unit: str = "",
@@ -186,7 +192,7 @@ def plot_experiment(path: Path, t, r, u, y, title: str, y_unit: str = "", u_unit
     for a in ax:
         a.legend(**LEGEND)
     ax[0].set_title(title, fontsize=10)
-    return _save(plt, fig, path)
+    return save(plt, fig, path)
 
 
 def plot_validation(path: Path, t, r, y, u, y_model, y0=None, u0=None, title: str = "", y_true=None,
@@ -216,7 +222,7 @@ def plot_validation(path: Path, t, r, y, u, y_model, y0=None, u0=None, title: st
     for a in ax:
         a.legend(**LEGEND)
     ax[0].set_title(title, fontsize=10)
-    return _save(plt, fig, path)
+    return save(plt, fig, path)
 
 
 def plot_convergence(path: Path, history: np.ndarray, criterion: str = "cost", title: str = "") -> Path | None:
@@ -232,7 +238,7 @@ def plot_convergence(path: Path, history: np.ndarray, criterion: str = "cost", t
     ax[0].set_xlabel("iteration")
     ax[0].set_ylabel(f"best {criterion}", fontsize=8)
     ax[0].set_title(title, fontsize=10)
-    return _save(plt, fig, path)
+    return save(plt, fig, path)
 
 
 def plot_online(path: Path, t, trace, names, title: str = "", shaded: Sequence[tuple[float, float, str]] = ()) -> Path:
@@ -256,7 +262,7 @@ def plot_online(path: Path, t, trace, names, title: str = "", shaded: Sequence[t
     _decorate(ax, shaded, None, None)
     for a in ax:
         a.legend(**LEGEND)
-    return _save(plt, fig, path)
+    return save(plt, fig, path)
 
 
 #: Bar colours of a sweep's figure, by verdict.
@@ -285,4 +291,4 @@ def plot_sweep(path: Path, rows: Sequence[tuple[str, float, str]], metric: str, 
     shown = [v for v in VERDICT_COLOURS if any(r[2] == v for r in rows)]
     ax.legend(handles=[Patch(color=VERDICT_COLOURS[v], label=v) for v in shown], **LEGEND)
     ax.set_title(title or f"{metric} of each job", fontsize=10)
-    return _save(plt, fig, path)
+    return save(plt, fig, path)

@@ -45,7 +45,6 @@ def execute(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress 
         job.mimo = execute_mimo(plant, comps.source, comps.controller_factory, method, comps.solver, settings,
                                 comps.streams)
         job.notes.extend(job.mimo.notes)
-        job.units = (plant.time_unit, "")
         job.timings["total_time_s"] = time.perf_counter() - t_start
         return
     if plant is not None:

@@ -25,8 +25,9 @@ import numpy as np
 
 from methods.core.errors import ConfigError
 from methods.core.mimo import MIMOController, MIMOExperiment, TransferMatrix
-from methods.core.mimo_loop import loop_figures, simulate_loop, tracking_cost
+from methods.core.mimo_loop import loop_figures, loop_poles, simulate_loop, step_matrix, tracking_cost
 from methods.core.transfer import DiscreteTF, tf_from_config
+from pipeline.config.compose import auto_settings, critically_damped_tau, time_to_63
 from plants.mimo import MIMOPlant
 
 __all__ = ["MIMORun", "execute_mimo", "execute_mimo_recorded", "reference_models"]
@@ -68,36 +69,58 @@ def execute_mimo(plant: MIMOPlant, source: Any, factory: Any, method: Any, solve
     acq = settings.acquire
     theta0 = None
     if acq.initial_params is not None:
-        theta0 = check_gains(controller, acq.initial_params, acq.initial_params_key)
-    notes: list[str] = []
-    if plant.time_unit != "s":
-        notes.append(f"times are in {plant.time_unit}, the plant's time unit (the sampling time, the settling and "
-                     "rise times)")
-    models = vrft.models_tf
-    notes.extend(said_models)
+        theta0 = controller.check_theta(acq.initial_params, acq.initial_params_key)
+    notes = ([time_unit_note(plant.time_unit)] if plant.time_unit != "s" else []) + said_models
     raw, said = acquire_mimo(plant, source, controller, theta0, streams, instrument=vrft.instrument == "repeat")
     notes.append(said)
-    t0 = time.perf_counter()
-    solution = solver.solve(vrft.problem(raw, controller, theta0))  # (least squares, or CMA-ES / PSO in bounds)
-    theta = np.asarray(solution.x, dtype=float)
-    tune_time = time.perf_counter() - t0
-    metrics: dict[str, float] = {"J_V": vrft.cost(raw, controller, theta), "tune_time_s": tune_time,
-                                 "n_evals": float(solution.n_evals)}
+    theta, metrics = tune_mimo(vrft, raw, controller, theta0, solver)
     horizon = raw.n if source_is_random(source) else raw.n // plant.n
     val, target, step, figures = validate_mimo(plant, controller, theta, vrft.reference_output, horizon)
     metrics.update(figures)
     if figures.get("closed_loop_stable") == 1.0:
-        costs = tracking_cost(val.y, target)
-        metrics.update({f"J_{i + 1}": float(c) for i, c in enumerate(costs)})
-        metrics["J"] = float(np.sum(costs))
+        metrics.update(costs("J", val.y, target))
         if theta0 is not None:
             y0, _ = simulate_loop(plant.model, controller.matrix(theta0), val.r)
             if np.all(np.isfinite(y0)):
-                costs0 = tracking_cost(y0, target)
-                metrics.update({f"J0_{i + 1}": float(c) for i, c in enumerate(costs0)})
-                metrics["J0"] = float(np.sum(costs0))
+                metrics.update(costs("J0", y0, target))
     metrics["total_time_s"] = time.perf_counter() - t_start
-    return MIMORun(raw, controller, models, theta, theta0, val, target, step, metrics, notes)
+    return MIMORun(raw, controller, vrft.models_tf, theta, theta0, val, target, step, metrics, notes)
+
+
+def costs(name: str, y: np.ndarray, target: np.ndarray) -> dict[str, float]:
+    """``name_i`` = Σ (yᵢ − (M r)ᵢ)² per output and ``name``, their sum."""
+    per = tracking_cost(y, target)
+    return {**{f"{name}_{i + 1}": float(c) for i, c in enumerate(per)}, name: float(np.sum(per))}
+
+
+def tune_mimo(vrft: Any, data: MIMOExperiment, controller: MIMOController, theta0: np.ndarray | None,
+              solver: Any) -> tuple[np.ndarray, dict[str, float]]:
+    """θ from the solver on the method's one regression (least squares, or CMA-ES / PSO in bounds),
+    with J_V, the time it took and the evaluations; ``vrft`` is the method's multivariable form
+    (:meth:`methods.base.Method.multivariable`)."""
+    t0 = time.perf_counter()
+    problem = vrft.problem(data, controller, theta0)
+    solution = solver.solve(problem)
+    theta = np.asarray(solution.x, dtype=float)
+    return theta, {"J_V": vrft.criterion(problem, theta, data.n), "tune_time_s": time.perf_counter() - t0,
+                   "n_evals": float(solution.n_evals)}
+
+
+#: How a run's notes state a time unit other than seconds (read back by :func:`time_unit_of`).
+TIME_UNIT_NOTE = "times are in {}, the plant's time unit (the sampling time, the settling and rise times)"
+
+
+def time_unit_note(unit: str) -> str:
+    return TIME_UNIT_NOTE.format(unit)
+
+
+def time_unit_of(notes: list[str] | None) -> str:
+    """The time unit a run's notes state (:data:`TIME_UNIT_NOTE`), seconds if none."""
+    head, _, tail = TIME_UNIT_NOTE.partition("{}")
+    for note in notes or []:
+        if note.startswith(head) and note.endswith(tail):
+            return note[len(head):len(note) - len(tail)]
+    return "s"
 
 
 def make_mimo_controller(factory: Any, ts: float, n: int, name: str) -> MIMOController:
@@ -142,27 +165,12 @@ def execute_mimo_recorded(recording: Any, launch_dir: Any, factory: Any, method:
     acq = settings.acquire
     if gains is None and acq.initial_params is not None:
         gains, gains_key = acq.initial_params, acq.initial_params_key
-    theta0 = None if gains is None else check_gains(controller, gains, gains_key)
-    t0 = time.perf_counter()
-    solution = solver.solve(vrft.problem(data, controller, theta0))
-    theta = np.asarray(solution.x, dtype=float)
-    metrics = {"J_V": vrft.cost(data, controller, theta), "tune_time_s": time.perf_counter() - t0,
-               "n_evals": float(solution.n_evals), "total_time_s": time.perf_counter() - t_start}
+    theta0 = None if gains is None else controller.check_theta(gains, gains_key)
+    theta, metrics = tune_mimo(vrft, data, controller, theta0, solver)
+    metrics["total_time_s"] = time.perf_counter() - t_start
     notes = [f"recorded {data.channels} × {data.channels} data ({data.n} samples, {data.meta['loop']} loop): no "
              "simulator and no prediction of a multivariable loop, so the tuned loop is not validated"]
     return MIMORun(data, controller, vrft.models_tf, theta, theta0, None, None, None, metrics, notes)
-
-
-def check_gains(controller: MIMOController, gains: Any, key: str) -> np.ndarray:
-    """Named initial gains (``KP_11`` …) as θ, refusing unknown or missing names."""
-    if not hasattr(gains, "keys"):
-        raise ConfigError(key, f"expected named gains {list(controller.names)}, got {gains!r}")
-    unknown = [k for k in gains if k not in controller.names]
-    missing = [k for k in controller.names if k not in gains]
-    if unknown or missing:
-        raise ConfigError(key, f"expected gains {list(controller.names)}; " + (f"unknown {unknown} " if unknown else "")
-                               + (f"missing {missing}" if missing else ""))
-    return np.array([float(gains[k]) for k in controller.names])
 
 
 def source_is_random(source: Any) -> bool:
@@ -209,8 +217,6 @@ def reference_models(spec: Any, plant: MIMOPlant) -> tuple[tuple[DiscreteTF, ...
     diagonal element Gᵢᵢ (samples, the hold's included) and τᵢ from the 63 % time of Gᵢᵢ's step
     response (after its delay) divided by ``speed``, as ``auto`` scales a single loop's M; a given
     M (num, den) is every output's."""
-    from scipy.special import gammaincinv
-
     spec = dict(spec)
     ts = plant.sample_time
     if spec.get("tf") is not None:
@@ -219,21 +225,17 @@ def reference_models(spec: Any, plant: MIMOPlant) -> tuple[tuple[DiscreteTF, ...
     if not (spec.get("auto") and spec.get("num") is None and spec.get("den") is None):
         m = tf_from_config(spec, ts, key="method.reference_model")
         return tuple(m for _ in range(plant.n)), f"method.reference_model: the given M on each of the {plant.n} outputs"
-    order, speed = int(spec.get("order", 2)), float(spec.get("speed", 1.0))
+    order, speed = auto_settings(spec)
     models, parts = [], []
     for i in range(plant.n):
         g = plant.model.rows[i][i]
-        if g is None or not g.is_stable():
+        t63 = None if g is None else time_to_63(g)
+        if g is None or t63 is None:
             raise ConfigError("method.reference_model", f"auto scales M to the plant's diagonal element "
-                                                        f"G{i + 1}{i + 1}, which is zero or unstable here: give num "
-                                                        "and den")
+                                                        f"G{i + 1}{i + 1}, which is zero, unstable or does not "
+                                                        "settle here: give num and den")
         d = g.relative_degree
-        y = g.filter(np.ones(20000)) / g.dcgain()
-        hit = np.flatnonzero(y >= 1 - np.exp(-1))
-        if not hit.size:
-            raise ConfigError("method.reference_model", f"auto: G{i + 1}{i + 1}'s step response does not settle")
-        t63 = (hit[0] - d + 1) * ts
-        tau = t63 / float(gammaincinv(order, 1 - np.exp(-1))) / speed
+        tau = critically_damped_tau(t63 - (d - 1) * ts, order, speed)  # (the 63 % time after the delay)
         den = np.poly1d([tau, 1.0]) ** order
         m = tf_from_config({"num": [1.0], "den": den.coeffs.tolist()}, ts, key="method.reference_model")
         models.append(DiscreteTF(np.concatenate([np.zeros(max(d - 1, 0)), m.b]), m.a, ts))
@@ -256,13 +258,11 @@ def validate_mimo(plant: MIMOPlant, controller: MIMOController, theta: np.ndarra
                   horizon: int) -> tuple[MIMOExperiment, np.ndarray, np.ndarray, dict[str, float]]:
     """The noise-free validation run (each reference stepped in turn for ``horizon`` samples), M r on
     it, the step-response matrix and the loop's figures."""
-    from methods.core.mimo_loop import loop_poles, step_matrix
-
     n, ts = plant.n, plant.sample_time
     c = controller.matrix(theta)
     stable = bool(np.max(np.abs(loop_poles(plant.model, c)), initial=0.0) < 1.0)
     step = step_matrix(plant.model, c, horizon) if stable else np.full((horizon, n, n), np.nan)
-    figures = loop_figures(plant.model, c, horizon, step=step if stable else None)
+    figures = loop_figures(plant.model, c, horizon, step=step)  # (an unstable loop's: its poles only)
     r = np.zeros((horizon * n, n))
     for j in range(n):
         r[j * horizon:, j] = 1.0  # (reference j steps at the start of segment j and stays)
