@@ -88,7 +88,9 @@ def first_call(kernel, *args):
 
         from pipeline.stages import kernels
 
-        lock = open(Path(kernels.__file__).parent / "__pycache__" / "ddtune-kernels.lock", "w")  # noqa: SIM115 - held across the call
+        folder = Path(kernels.__file__).parent / "__pycache__"  # (numba's cache; absent under PYTHONDONTWRITEBYTECODE)
+        folder.mkdir(exist_ok=True)
+        lock = open(folder / "ddtune-kernels.lock", "w")  # noqa: SIM115 - held across the call
     except (ImportError, OSError):
         return kernel(*args)
     with lock:
