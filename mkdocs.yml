@@ -15,6 +15,8 @@ nav:
   - Getting started: getting-started.md
   - Configuration: configuration.md
   - Plants: plants.md
+  - FMU plants: fmu.md
+  - Live devices: devices.md
   - Methods:
       - VRFT: methods/vrft.md
       - M-VRFT-D and Table 1: methods/mvrft.md

@@ -26,6 +26,7 @@ acquire:
   initial_params: null
   warmup_s: 0.0           # run the loop this long at r(0) first (reach an operating point), record after
   repeats: 1              # repeated runs with independent noise (for prefilter average_repeats)
+  dry_run: false          # true: print the planned experiment (duration, input range, limits) and stop
 
 validate:
   reference: null         # a data-source config for the validation run; null: the experiment's own

@@ -26,7 +26,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from methods.core.errors import one_line
 from pipeline import config
@@ -52,6 +52,8 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
     """The Hydra task: read the config, run the stages, record ``summary.json``, log to MLflow;
     fail loudly on bad input (see the module doc)."""
     ctx = job_context()
+    if OmegaConf.select(cfg, "acquire.dry_run") is True:
+        return _dry_run(cfg, ctx)
     first = config.early(cfg)
     tracker, untracked = open_tracker(ctx, first.tracking, first.seed, lambda: names.short_params(
         ctx.choices, config_values(cfg), default_values(ctx.choices), ctx.typed_keys))
@@ -68,12 +70,14 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
             run = config.read(cfg, ctx.launch_dir)
             settings = run.settings
             log.info("composed: %s", ", ".join(f"{k}={v}" for k, v in ctx.choices.items() if v is not None))
-            execute(run, ctx.launch_dir, job, progress=progress)
-    except KeyboardInterrupt:
+            execute(run, ctx.launch_dir, job, progress=progress, out_dir=ctx.out_dir)
+    except KeyboardInterrupt as err:
         status, error = "killed", "interrupted (SIGINT or SIGTERM) before the run finished"
+        job.partial = getattr(err, "partial", None)
         log.error("run %s", error)
     except Exception as err:  # noqa: BLE001 - every failure is recorded, then reported
         status, error = "failed", one_line(err)
+        job.partial = getattr(err, "partial", None)
         log.error("run failed: %s", error)
         log.debug("%s", traceback.format_exc())
 
@@ -81,6 +85,23 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
         doc, verdict, untracked = _record(ctx, job, status, error, first, untracked, tracker, settings)
     return _report(ctx, doc, verdict, doc["status"], doc["error"], untracked, tracker, first.tracking,
                    settings.failing if settings is not None and not doc["error"] else frozenset())
+
+
+def _dry_run(cfg: DictConfig, ctx: JobContext) -> dict[str, Any]:
+    """``acquire.dry_run=true``: the plan printed and in ``summary.json`` (status ``dry_run``); no
+    plant touched, no MLflow run."""
+    from pipeline.stages.plan import plan_lines
+
+    try:
+        lines = plan_lines(config.read(cfg, ctx.launch_dir))
+    except Exception as err:  # noqa: BLE001 - bad input: one line and exit 1, as a run's
+        print(f"error: {one_line(err)}", file=sys.stderr)
+        raise SystemExit(1) from None
+    doc = artifacts.summary("dry_run", None, ctx.choices, int(OmegaConf.select(cfg, "seed") or 0), notes=lines)
+    ctx.out_dir.mkdir(parents=True, exist_ok=True)
+    artifacts.write_json(ctx.out_dir / artifacts.SUMMARY, doc)
+    print("\n".join(lines), flush=True)
+    return doc
 
 
 def _record(ctx: JobContext, job: JobState, status: str, error: str | None, first: config.Early, untracked: str | None,

@@ -7,6 +7,7 @@ u(k). Actuator limits, quantisation, dead zones, loads and measurement noise bel
 
 from __future__ import annotations
 
+import contextlib
 from abc import ABC, abstractmethod
 from typing import Any
 
@@ -112,13 +113,58 @@ class Plant(ABC):
         """
         return None
 
+    # -- runs on real hardware (overridden by a live device) ---------------------------------
+    #: False for a live device: every loop on it is a real experiment, so validation runs only its
+    #: own (no extra runs to check the prediction against).
+    simulated: bool = True
+
+    def hold_safe(self, why: str = "") -> None:
+        """Apply the safe input now: on any error or interrupt inside a loop (a simulator: nothing)."""
+        return None
+
+    def finish(self) -> None:
+        """The end of a run (a device: the safe input, and its deadline misses judged; may raise)."""
+        return None
+
+    def run_metrics(self) -> dict[str, float]:
+        """Figures of the plant's own session (a device: samples and deadline misses) for the summary."""
+        return {}
+
+    def record_to(self, path) -> None:
+        """Log every exchange to ``path`` as it happens (a device; a simulator keeps no session log)."""
+        return None
+
+    def close(self) -> None:
+        """Release what the plant holds (a device: the safe input, then disconnect)."""
+        return None
+
+    def limits_text(self) -> list[str]:
+        """The limits that hold on this plant's input and output, in words (a dry run prints them)."""
+        lim = self.input_range
+        return [f"input limits {list(lim)}" if lim is not None else "no input limits"]
+
     # -- vectorised paths (overridden by linear plants) ----------------------------------------
     def simulate_open_loop(self, u: np.ndarray, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Apply the input sequence ``u``; return (applied input, measured output)."""
         self.reset(seed)
-        y = np.empty(u.size)
-        ua = np.empty(u.size)
-        for k in range(u.size):
-            y[k] = self.output()
-            ua[k] = self.apply(float(u[k]))
+        y = np.full(u.size, np.nan)
+        ua = np.full(u.size, np.nan)
+        k = 0
+        try:
+            for k in range(u.size):
+                y[k] = self.output()
+                ua[k] = self.apply(float(u[k]))
+            self.finish()
+        except BaseException as err:
+            self.hold_safe("stopped")
+            keep_partial(err, r=u[:k], u=ua[:k], y=y[:k])  # (the samples complete when it stopped)
+            raise
         return ua, y
+
+
+def keep_partial(err: BaseException, **signals: np.ndarray) -> None:
+    """Attach the samples a loop had recorded when ``err`` stopped it (``err.partial``: name → array),
+    so that the run's files keep every one of them."""
+    if getattr(err, "partial", None) is None:
+        with contextlib.suppress(AttributeError):  # (an exception type without a __dict__)
+            err.partial = {k: np.asarray(v, dtype=float).copy() for k, v in signals.items()}  # type: ignore[attr-defined]

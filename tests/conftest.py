@@ -7,11 +7,22 @@ import os
 for _name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):  # (as pipeline sets them, before
     os.environ.setdefault(_name, "1")  # NumPy is imported here: the suite's two workers would contend as a sweep's)
 
+import tempfile  # noqa: E402 - after the BLAS threads are set
 from pathlib import Path  # noqa: E402 - after the BLAS threads are set
+
+# The project's FMUs (plant=fmu_*) are built once per version of their sources into this cache,
+# shared by the suite's workers and sessions (the user's own cache is left alone).
+os.environ.setdefault("DDTUNE_CACHE", str(Path(tempfile.gettempdir()) / f"ddtune-test-cache-{os.getuid()}"))
 
 import pytest  # noqa: E402 - after the BLAS threads are set
 
 from helpers import Runner  # noqa: E402 - after the BLAS threads are set (helpers imports NumPy)
+
+
+def pytest_xdist_auto_num_workers(config) -> int:
+    """``-n auto``: one worker more than the cores. A part of the suite waits (the live-device sessions
+    in real time, the browser, the cluster's servers), and a worker more keeps the cores busy meanwhile."""
+    return (os.cpu_count() or 1) + 1
 
 
 @pytest.fixture(scope="session")

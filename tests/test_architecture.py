@@ -58,7 +58,9 @@ def test_modules_have_one_topic(package):
 # -- configs: each default stated once, in the YAML; the code's defaults equal it ----------------
 GROUPS = ("plant", "data", "controller", "method", "optimiser")
 PIPELINE_KEYS = {"controller": {"initial_params"}, "method": {"prefilter"}}
-REQUIRED = {"plant/recorded": {"path": "x.csv"}, "data/file": {"path": "x.csv"}}
+REQUIRED = {"plant/recorded": {"path": "x.csv"}, "data/file": {"path": "x.csv"},
+            "plant/fmu": {"path": "example:dc_motor", "input": "u", "output": "speed", "sample_time": 0.01},
+            "plant/device": {"url": "socket://127.0.0.1:9", "sample_time": 0.01, "input_limits": "[0,5]"}}
 
 
 def _options():

@@ -23,10 +23,11 @@ from helpers import ROOT, Runner, as_typed, compose
 #: The documents whose ``bash`` blocks are run.
 DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 #: The project's commands: ``python -m pipeline`` and the console scripts ``pyproject.toml`` installs.
-SCRIPTS = ("ddtune", "ddtune-report", "ddtune-server", "ddtune-bench", "ddtune-prediction-study")
+SCRIPTS = ("ddtune", "ddtune-report", "ddtune-server", "ddtune-bench", "ddtune-prediction-study", "ddtune-emulate")
 #: Commands run elsewhere: CI installs and runs the suite; servers (tests/test_cluster.py starts
-#: ``ddtune-server`` as the docs show it).
-ELSEWHERE = ("ddtune-server",)
+#: ``ddtune-server`` as the docs show it; tests/test_device.py the emulator, ``ddtune-emulate``, and
+#: the device sessions against it).
+ELSEWHERE = ("ddtune-server", "ddtune-emulate")
 #: Sweeps that need a cluster: composed here; tests/test_cluster.py runs a sweep through each of these launchers.
 CLUSTER = ("hydra/launcher=ray_cluster", "hydra/launcher=slurm")
 
@@ -44,7 +45,8 @@ def documented_commands() -> list[list[str]]:
             for line in re.sub(r"\\\n\s*", " ", block).splitlines():
                 for part in line.split("&&"):
                     argv = shlex.split(part.strip(), comments=True)
-                    module = argv[:2] == ["python", "-m"] and len(argv) > 2 and argv[2].split(".")[0] == "pipeline"
+                    module = argv[:2] == ["python", "-m"] and len(argv) > 2 and argv[2].split(".")[0] in ("pipeline",
+                                                                                                       "plants")
                     project = module or (bool(argv) and argv[0] in SCRIPTS)
                     if project and argv[0] not in ELSEWHERE and argv not in out:
                         out.append(argv)
@@ -96,7 +98,9 @@ COMMANDS = documented_commands()
 OUTPUTS = output_blocks()
 #: ``python -m pipeline --help`` runs in :func:`test_help_is_the_projects_and_its_examples_compose`.
 HELP = [c for c in COMMANDS if _is_run(c) and "--help" in c]
-SINGLE = [c for c in COMMANDS if _is_run(c) and "-m" not in _overrides(c) and c not in HELP]
+#: Sessions on a live device: tests/test_device.py runs them against the emulator the document starts.
+DEVICE = [c for c in COMMANDS if _is_run(c) and "plant=device" in c]
+SINGLE = [c for c in COMMANDS if _is_run(c) and "-m" not in _overrides(c) and c not in HELP and c not in DEVICE]
 SWEEPS = [c for c in COMMANDS if _is_run(c) and "-m" in _overrides(c)]
 
 

@@ -112,6 +112,16 @@ def whole(value: Any, key: str, low: int | None = None, high: int | None = None,
     return int(value)
 
 
+def limits(value: Any, key: str) -> tuple[float, float]:
+    """An actuator's or sensor's range ``[lo, hi]``: two finite numbers with lo < hi."""
+    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 2:
+        raise ConfigError(key, f"must be [lo, hi], got {value!r}")
+    lo, hi = (number(v, key) for v in value)
+    if not lo < hi:
+        raise ConfigError(key, f"lower limit {lo} must be below upper limit {hi}")
+    return lo, hi
+
+
 def boolean(value: Any, key: str) -> bool:
     """``true`` or ``false`` (never a string or a number read as one)."""
     if not isinstance(value, bool):

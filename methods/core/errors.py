@@ -52,6 +52,11 @@ class DataError(ConfigError):
     """Data that a method cannot use (NaN, too short, not persistently exciting, ...)."""
 
 
+class PlantError(UserError, RuntimeError):
+    """A plant that failed while it ran (an FMU's step, a device that stopped answering or left its
+    limits): the reason in one line, naming the plant (``plant: device did not answer within 0.05 s``)."""
+
+
 def one_line(err: BaseException) -> str:
     """The one line a user reads of an error: the message of a :class:`UserError` (``key: message``
     for a config error), else ``Type: first line``."""

@@ -62,6 +62,8 @@ class AcquireSettings:
         (an operating point reached before the experiment, as on a real machine); null is 0.
     repeats : int
         Run the experiment this many times with independent noise, kept for time-synchronous averaging.
+    dry_run : bool
+        Print the planned experiment and stop, touching no plant (``acquire.dry_run``).
     """
 
     loop: str = "closed"
@@ -69,6 +71,7 @@ class AcquireSettings:
     initial_params_key: str = "acquire.initial_params"
     warmup_s: float = 0.0
     repeats: int = 1
+    dry_run: bool = False
 
 
 @dataclass(frozen=True)
@@ -141,7 +144,8 @@ def acquire_settings(cfg: Mapping[str, Any]) -> AcquireSettings:
                            initial_params=None if gains is None else dict(gains), initial_params_key=key,
                            warmup_s=checks.optional(checks.nonnegative, node.get("warmup_s", 0.0), "acquire.warmup_s",
                                                     unit="seconds") or 0.0,
-                           repeats=checks.whole(node.get("repeats", 1), "acquire.repeats", 1, checks.LIMITS["repeats"]))
+                           repeats=checks.whole(node.get("repeats", 1), "acquire.repeats", 1, checks.LIMITS["repeats"]),
+                           dry_run=checks.boolean(node.get("dry_run", False), "acquire.dry_run"))
 
 
 def validate_settings(cfg: Mapping[str, Any]) -> ValidateSettings:

@@ -77,6 +77,10 @@ def write_outputs(out_dir: Path, job: JobState, doc: Mapping[str, Any], error: s
     files = [write_json(out_dir / SUMMARY, doc)]
     try:
         exp = job.raw
+        if job.partial is not None and job.ts is not None and not minimal:  # (a loop stopped by an error or Ctrl-C)
+            stopped = "experiment.csv" if exp is None else "stopped_run.csv"
+            n = len(job.partial["y"])
+            files.append(write_csv(out_dir / stopped, {"t": np.arange(n) * job.ts, **job.partial}, digits=10))
         if exp is not None and not minimal:
             files.append(write_csv(out_dir / "experiment.csv", to_frame(exp)))
             files.append(write_json(sidecar_path(out_dir / "experiment.csv"),

@@ -71,6 +71,10 @@ def run_summary(doc: Mapping[str, Any], out_dir: Path, link: str) -> str:
         from pipeline.stages.mimo import time_unit_of
 
         lines.extend(mimo_lines(m, time_unit_of(doc.get("notes"))))
+    if "device_samples" in m:  # (a live device: the pacer's record)
+        late = f", at worst {number(m['max_late_ms'], 3)} ms late" if m.get("deadline_misses") else ""
+        lines.append(f"device: {int(m['device_samples']):,} samples, {int(m['deadline_misses'])} deadlines missed "
+                     f"({number(m['deadline_miss_pct'], 2)} %){late}")
     said = next((n.split(" — ")[0] for n in doc.get("notes") or [] if n.startswith("predicted ")), None)
     if said:
         covered = {1.0: " (the validated truth lies in the bands)",

@@ -33,8 +33,28 @@ __all__ = ["execute", "recorded_theta"]
 log = logging.getLogger("pipeline")
 
 
-def execute(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress | None = None) -> None:
-    """Run the stages, filling ``job``. Raises on any bad input."""
+def execute(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress | None = None,
+            out_dir: Path | None = None) -> None:
+    """Run the stages, filling ``job``. Raises on any bad input. A plant that keeps a session log
+    (a live device) writes it to ``out_dir/device.csv`` as it runs, and is closed at the end
+    (the safe input, then disconnected) whatever happens."""
+    plant = run.components.plant
+    if plant is None or isinstance(plant, MIMOPlant):
+        _stages(run, launch_dir, job, progress)
+        return
+    job.ts = plant.sample_time
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        plant.record_to(out_dir / "device.csv")
+    try:
+        _stages(run, launch_dir, job, progress)
+    finally:
+        plant.close()
+        if job.validation is not None:
+            job.validation.metrics.update(plant.run_metrics())
+
+
+def _stages(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress | None) -> None:
     t_start = time.perf_counter()
     comps, settings = run.components, run.settings
     acq = settings.acquire

@@ -241,7 +241,10 @@ def check(method: Method, data: Experiment, result: TuningResult, plant: Plant |
     notes = prediction_notes(pred)
     truth: dict[str, float] = {}
     true_y = None
-    if plant is not None:
+    if plant is not None and not plant.simulated:
+        notes.append(f"the prediction is not checked against plant {plant.name}: it is a live device, and the "
+                     "check would take more experiments on it (the validation run is the loop's own record)")
+    elif plant is not None:
         caveat = plant.prediction_caveat
         if caveat:
             notes.append(caveat)

@@ -54,3 +54,6 @@ class JobState:
     linear: bool = True
     #: a multivariable plant's run (:mod:`pipeline.stages.mimo`), in place of raw … validation
     mimo: MIMORun | None = None
+    #: the samples of a loop that an error or interrupt stopped (r, u, y), and the sampling time
+    partial: dict[str, np.ndarray] | None = None
+    ts: float | None = None

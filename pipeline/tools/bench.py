@@ -63,6 +63,7 @@ from pipeline.stages.prediction import predict
 from pipeline.stages.prefilter import prefilter
 from pipeline.stages.tune import tune_offline
 from pipeline.stages.validate import validate
+from pipeline.tools.bench_device import device_sessions
 from pipeline.tools.bench_loops import frit_rls_online, nonlinear_loops
 from plants.linear import LinearPlant
 from plants.usm import UltrasonicMotor
@@ -313,7 +314,7 @@ def launcher_overhead(jobs: int = 200, workers: int = 2, only: Sequence[str] | N
 #: What each benchmark costs on a 2-core machine, roughly (stated before it runs).
 DURATION = {"vrft": "10 s", "end_to_end": "30 s", "single_run": "1 min", "mvrft_d": "1 min", "table1": "3 min",
             "vtiger": "1 min", "frit_rls": "20 s", "loops": "10 s",
-            "prediction": "30 s",
+            "prediction": "30 s", "device": "1 min (real time, against the emulator)",
             "launchers": "15-25 min (200 jobs on 3 launchers)"}
 
 BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
@@ -326,6 +327,7 @@ BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("frit_rls", frit_rls_online, False),
     ("loops", nonlinear_loops, False),
     ("prediction", prediction_cost, False),
+    ("device", device_sessions, False),
     ("launchers", launcher_overhead, True),
 ]
 

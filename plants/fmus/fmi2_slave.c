@@ -1,0 +1,158 @@
+/* FMI 2.0 co-simulation around a model of real variables and continuous states.
+ *
+ * A model file defines, before including this one (after its generated model.h):
+ *   initial_states(v, x)   the states at the end of initialisation, from the variables v;
+ *   derivatives(v, x, dx)  dx/dt, with the inputs and parameters in v held over the step;
+ *   outputs(v, x)          the output variables in v from the states.
+ * fmi2DoStep integrates with classical Runge-Kutta (RK4) in equal sub-steps no longer than the
+ * variable max_step. Every function of the standard is exported; those a co-simulation slave of
+ * real variables does not support return fmi2Error.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include "fmi2Functions.h"
+
+typedef struct {
+    double v[NV];
+    double x[NX > 0 ? NX : 1];
+    double t;
+    int initialised;
+    fmi2CallbackFunctions cb;
+    fmi2String name;
+} Instance;
+
+static void start_values(Instance *m) {
+    memcpy(m->v, START, sizeof(START));
+    memset(m->x, 0, sizeof(m->x));
+    m->t = 0.0;
+    m->initialised = 0;
+}
+
+static void fail(Instance *m, const char *message) {
+    if (m && m->cb.logger) m->cb.logger(m->cb.componentEnvironment, m->name, fmi2Error, "error", message);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) {
+    (void)c; (void)on; (void)n; (void)cats; return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String location,
+                              const fmi2CallbackFunctions *cb, fmi2Boolean visible, fmi2Boolean logging) {
+    (void)location; (void)visible; (void)logging;
+    if (type != fmi2CoSimulation || !guid || strcmp(guid, MODEL_GUID) != 0) return NULL;
+    Instance *m = (Instance *)calloc(1, sizeof(Instance));
+    if (!m) return NULL;
+    if (cb) m->cb = *cb;
+    m->name = name;
+    start_values(m);
+    return m;
+}
+
+void fmi2FreeInstance(fmi2Component c) { free(c); }
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_defined, fmi2Real tol, fmi2Real start,
+                               fmi2Boolean stop_defined, fmi2Real stop) {
+    (void)tol_defined; (void)tol; (void)stop_defined; (void)stop;
+    ((Instance *)c)->t = start;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    Instance *m = (Instance *)c;
+    if (!(m->v[V_max_step] > 0.0)) { fail(m, "max_step must be positive"); return fmi2Error; }
+    initial_states(m->v, m->x);
+    outputs(m->v, m->x);
+    m->initialised = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Reset(fmi2Component c) { start_values((Instance *)c); return fmi2OK; }
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
+    Instance *m = (Instance *)c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= NV) { fail(m, "unknown value reference"); return fmi2Error; }
+        value[i] = m->v[vr[i]];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
+    Instance *m = (Instance *)c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= NV) { fail(m, "unknown value reference"); return fmi2Error; }
+        if (m->initialised && !SETTABLE_AFTER_INIT[vr[i]]) { fail(m, "a parameter is fixed after initialisation"); return fmi2Error; }
+        m->v[vr[i]] = value[i];
+    }
+    return fmi2OK;
+}
+
+static void rk4(Instance *m, double h) {
+    double k1[NX], k2[NX], k3[NX], k4[NX], xt[NX];
+    int i;
+    derivatives(m->v, m->x, k1);
+    for (i = 0; i < NX; i++) xt[i] = m->x[i] + 0.5 * h * k1[i];
+    derivatives(m->v, xt, k2);
+    for (i = 0; i < NX; i++) xt[i] = m->x[i] + 0.5 * h * k2[i];
+    derivatives(m->v, xt, k3);
+    for (i = 0; i < NX; i++) xt[i] = m->x[i] + h * k3[i];
+    derivatives(m->v, xt, k4);
+    for (i = 0; i < NX; i++) m->x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean new_step) {
+    Instance *m = (Instance *)c;
+    (void)new_step;
+    if (!m->initialised) { fail(m, "doStep before initialisation"); return fmi2Error; }
+    if (h <= 0.0) { fail(m, "the step size must be positive"); return fmi2Error; }
+    int n = (int)ceil(h / m->v[V_max_step] - 1e-9);
+    if (n < 1) n = 1;
+    for (int k = 0; k < n; k++) rk4(m, h / n);
+    for (int i = 0; i < NX; i++) if (!isfinite(m->x[i])) { fail(m, "the state is not finite"); return fmi2Error; }
+    outputs(m->v, m->x);
+    m->t = t + h;
+    return fmi2OK;
+}
+
+/* What a slave of real variables does not support. */
+#define UNSUPPORTED { (void)c; return fmi2Error; }
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED }
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED }
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; UNSUPPORTED }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)s; UNSUPPORTED }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; UNSUPPORTED }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { (void)s; (void)n; UNSUPPORTED }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { (void)s; (void)b; (void)n; UNSUPPORTED }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { (void)b; (void)n; (void)s; UNSUPPORTED }
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
+                                        size_t nz, const fmi2Real dv[], fmi2Real dz[]) { (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz; UNSUPPORTED }
+fmi2Status fmi2EnterEventMode(fmi2Component c) UNSUPPORTED
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *e) { (void)e; UNSUPPORTED }
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) UNSUPPORTED
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean p, fmi2Boolean *e, fmi2Boolean *t) { (void)p; (void)e; (void)t; UNSUPPORTED }
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { (void)t; UNSUPPORTED }
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n) { (void)x; (void)n; UNSUPPORTED }
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) { (void)dx; (void)n; UNSUPPORTED }
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real e[], size_t n) { (void)e; (void)n; UNSUPPORTED }
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n) { (void)x; (void)n; UNSUPPORTED }
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n) { (void)x; (void)n; UNSUPPORTED }
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[],
+                                       const fmi2Real v[]) { (void)vr; (void)n; (void)o; (void)v; UNSUPPORTED }
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[],
+                                        fmi2Real v[]) { (void)vr; (void)n; (void)o; (void)v; UNSUPPORTED }
+fmi2Status fmi2CancelStep(fmi2Component c) UNSUPPORTED
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) { (void)k; (void)v; UNSUPPORTED }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) { (void)k; (void)v; UNSUPPORTED }
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) { (void)k; (void)v; UNSUPPORTED }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) { (void)k; (void)v; UNSUPPORTED }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) { (void)k; (void)v; UNSUPPORTED }
