@@ -145,6 +145,7 @@ def test_a_device_that_does_not_answer_gets_the_safe_input_and_keeps_every_sampl
     assert doc["status"] == "failed" and doc["error"].startswith(f"{key}: "), doc["error"]
     assert "did not answer" in doc["error"] and "within 300 ms" in doc["error"]
     assert doc["error"].endswith("the input went to the safe value 0")
+    assert run.mlflow_run(doc["mlflow_run_id"]).info.status == "FAILED"
     requests = requests_of(tmp_path / "requests.csv")
     inputs = [i for i, r in enumerate(requests) if r["command"] == "U"]
     unanswered = inputs[faults.get("stop_after", faults.get("burst_after")) - 1] + (1 if "stop_after" in faults else 0)
@@ -184,6 +185,14 @@ def test_bad_device_configs_are_one_line_naming_the_key(run, case):
     with emulator(motor()) as server:
         doc, _ = run(*device(server.url), *extra, *VRFT, expect_fail=True)
     assert doc["status"] == "failed" and doc["error"].startswith(message), doc["error"]
+
+
+def test_a_prefilter_the_data_cannot_take_is_refused_before_the_experiment(run):
+    """On a rig the experiment is not run for nothing: the step that needs repeats is refused first."""
+    with emulator(motor()) as server:
+        doc, _ = run(*device(server.url), *VRFT, "method.prefilter=[average_repeats]", expect_fail=True)
+        assert server.requests == 0
+    assert doc["error"] == "method.prefilter[0]: average_repeats needs a repeated experiment (acquire.repeats > 1)"
 
 
 def test_a_dry_run_prints_the_plan_and_touches_nothing(run, capsys):

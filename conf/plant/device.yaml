@@ -11,7 +11,7 @@ safe_input: 0.0           # applied on every fault, on Ctrl-C, and between runs
 transport: serial         # serial | opcua
 rate_limit: null          # largest |du/dt|, input units per second
 output_limits: null       # [lo, hi]: an output outside aborts the run
-watchdog_s: null          # longest wait for a reply, s (null: one sample time)
+watchdog_s: null          # longest wait for a reply, s (null: half a sample time)
 max_deadline_misses: 0.01 # largest fraction of a run's samples applied after the next tick
 max_late_in_row: 10       # misses in a row that abort the run
 reset: command            # how each run starts: command (the device's RESET) | rest (rest_s at safe_input)

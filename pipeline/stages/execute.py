@@ -22,7 +22,7 @@ from pipeline.config.compose import make_controller
 from pipeline.data.recorded import RecordedData
 from pipeline.stages.acquire import acquire, read_recorded
 from pipeline.stages.mimo import execute_mimo, execute_mimo_recorded
-from pipeline.stages.prefilter import prefilter
+from pipeline.stages.prefilter import check_steps, prefilter
 from pipeline.stages.state import JobState
 from pipeline.stages.tune import tune_offline, tune_online
 from pipeline.stages.validate import validate, validate_recorded
@@ -92,6 +92,7 @@ def _stages(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress 
     else:
         assert comps.solver is not None
         if plant is not None:
+            check_steps(comps.prefilter, acq.repeats, plant.sample_time)  # (before the experiment, not after it)
             job.raw = acquire(plant, comps.source, job.controller, job.theta0, acq, comps.streams,
                               instrument=method.requires_instrument)
         else:

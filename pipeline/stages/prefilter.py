@@ -59,8 +59,9 @@ def average_repeats(exp: Experiment) -> Experiment:
 STEPS: dict[str, Step] = {"remove_offset": remove_offset, "lowpass": lowpass, "average_repeats": average_repeats}
 
 
-def prefilter(exp: Experiment, steps: Sequence[Any] | None) -> Experiment:
-    """Apply the named steps in order."""
+def _parsed(steps: Sequence[Any] | None) -> list[tuple[str, str, dict[str, Any]]]:
+    """The steps as (config key, name, options), each name a known step."""
+    out = []
     for i, spec in enumerate(steps or ()):
         key = f"method.prefilter[{i}]"
         if isinstance(spec, str):
@@ -72,6 +73,27 @@ def prefilter(exp: Experiment, steps: Sequence[Any] | None) -> Experiment:
             raise ConfigError(key, f"expected a step name or {{name: ..., ...}}, got {spec!r}")
         if name not in STEPS:
             raise ConfigError(key, f"unknown prefilter step {name!r}; known: {', '.join(sorted(STEPS))}")
+        out.append((key, name, options))
+    return out
+
+
+def check_steps(steps: Sequence[Any] | None, repeats: int, ts: float) -> None:
+    """Refuse, before any experiment runs, the steps its data cannot take: an unknown step,
+    ``average_repeats`` of one run, a ``lowpass`` cutoff at or above the Nyquist frequency (on a
+    live device the experiment is not run for nothing)."""
+    for key, name, options in _parsed(steps):
+        if name == "average_repeats" and repeats <= 1:
+            raise ConfigError(key, "average_repeats needs a repeated experiment (acquire.repeats > 1)")
+        if name == "lowpass" and "cutoff_hz" in options:
+            nyq = 0.5 / ts
+            cutoff = options["cutoff_hz"]
+            if isinstance(cutoff, (int, float)) and not 0 < cutoff < nyq:
+                raise ConfigError(f"{key}.cutoff_hz", f"must lie in (0, {nyq:g}) Hz, got {cutoff}")
+
+
+def prefilter(exp: Experiment, steps: Sequence[Any] | None) -> Experiment:
+    """Apply the named steps in order."""
+    for key, name, options in _parsed(steps):
         try:
             exp = STEPS[name](exp, **options)
         except ConfigError as err:

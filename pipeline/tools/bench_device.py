@@ -101,9 +101,9 @@ def device_sessions() -> list[tuple[str, str, str]]:
         req = _requests(log)
         last = max(i for i, r in enumerate(req[:-1]) if r["command"] == "U" and req[i + 1]["command"] == "Y?")
         silent, safe = req[last + 1], next(r for r in req[last + 2:] if r["command"] == "U")
-        rows.append(("device silent: unanswered request → safe input (watchdog = 1 period)",
+        rows.append(("device silent: unanswered request → safe input (watchdog: half a period)",
                      f"{(float(safe['t_s']) - float(silent['t_s'])) * 1e3:.1f} ms (safe input {safe['value']})",
-                     f"≤ {TS * 1e3:.0f} ms + a few"))
+                     f"≤ {TS * 1e3:.0f} ms"))
         log = Path(tmp) / "ctrl_c.csv"
         with _emulator(*motor, "--serial", "socket://127.0.0.1:0", log=log) as url:
             sent: list[float] = []

@@ -5,7 +5,8 @@ computes u(k), apply it. The safety layer, in that order:
 
 * **input limits** (required) clip u, then the **rate limit** bounds |u(k) − u(k−1)| / T;
 * **output limits**: a y outside them aborts the run;
-* the **watchdog**: a reply that does not come within ``watchdog_s`` (default one sample time)
+* the **watchdog**: a reply that does not come within ``watchdog_s`` (default half a sample time:
+  each of a sample's two requests gets half the period)
   aborts the run;
 * **deadlines**: a sample whose input is applied after the next tick is a miss; more than
   ``max_late_in_row`` in a row abort the run, and more than ``max_deadline_misses`` of a run fail it;
@@ -53,7 +54,8 @@ class DevicePlant(Plant):
     output_limits : [lo, hi] or None
         An output outside them aborts the run.
     watchdog_s : float or None
-        Longest wait for a reply (None: one sample time).
+        Longest wait for a reply (None: half a sample time, so that a silent device gets the safe
+        input within one period of the request it did not answer).
     max_deadline_misses : float
         Largest fraction of a run's samples that may miss their deadline.
     max_late_in_row : int
@@ -92,7 +94,8 @@ class DevicePlant(Plant):
         self.transport = checks.choice(transport, "transport", ("serial", "opcua"))
         self.rate_limit = checks.optional(checks.positive, rate_limit, "rate_limit")
         self.output_limits = checks.optional(checks.limits, output_limits, "output_limits")
-        self.watchdog_s = checks.optional(checks.positive, watchdog_s, "watchdog_s", unit="seconds") or self.sample_time
+        self.watchdog_s = checks.optional(checks.positive, watchdog_s, "watchdog_s", unit="seconds") or \
+            self.sample_time / 2
         self.max_deadline_misses = checks.number(max_deadline_misses, "max_deadline_misses", 0.0, 1.0)
         self.max_late_in_row = checks.whole(max_late_in_row, "max_late_in_row", 1)
         self.reset_by = checks.choice(reset, "reset", ("command", "rest"))
