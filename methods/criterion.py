@@ -88,8 +88,12 @@ class CriterionMethod(ReferenceModelMixin, OfflineMethod):
         if self.bounds is not None:
             return Bounds.from_config(self.bounds, names, key="method.bounds")
         box = controller.bounds
-        if box is None or not self.dead_zone:
+        if not self.dead_zone:
             return box
+        if box is None:  # (a_bounds would be left out, and the dead zone searched unbounded: a < 0 is no dead zone)
+            raise ConfigError("method.a_bounds", f"{self.name} searches the dead zone a within method.a_bounds beside "
+                                                 "a box of the gains, and the controller gives none: give "
+                                                 "controller.bounds (or method.bounds on all of x)")
         return box.append(*interval(self.a_bounds, "method.a_bounds", "[lo, hi] in degrees"))
 
     def names(self, controller: LinearController) -> tuple[str, ...]:

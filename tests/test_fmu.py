@@ -110,3 +110,11 @@ def test_the_build_command_writes_an_fmu(tmp_path):
         names = set(zf.namelist())
     assert {"modelDescription.xml", "sources/tank.c", "sources/model.h"} <= names
     assert any(n.startswith("binaries/") and n.endswith(".so") for n in names)
+
+
+def test_a_dead_zone_searched_without_a_gain_box_is_refused(run):
+    """Without controller.bounds the dead zone was searched unbounded, method.a_bounds left out
+    (the tank's a reached -301): now one line says what to give."""
+    doc, _ = run("plant=fmu_tank", "method=mvrft_d", "controller=pi", "method.a0=5", expect_fail=True)
+    assert doc["error"].startswith("method.a_bounds: mvrft_d searches the dead zone a within method.a_bounds"), \
+        doc["error"]

@@ -14,3 +14,4 @@ output_unit: cm
 input_limits: [0.0, 100.0] # pump command, %
 noise_std: 0.02            # level sensor, cm
 name: fmu_tank
+reference_model: {num: [1.0], den: [64.0, 16.0, 1.0]}   # 1/(8 s + 1)^2, for the fill from empty to 10 cm
