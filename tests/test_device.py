@@ -187,6 +187,37 @@ def test_bad_device_configs_are_one_line_naming_the_key(run, case):
     assert doc["status"] == "failed" and doc["error"].startswith(message), doc["error"]
 
 
+def test_input_and_rate_limits_hold_on_every_sample(run):
+    """The controller asks for up to 31 V; the device gets at most 5 V, and never more than
+    rate_limit × T of change in a sample (the emulated PWM's 8 bits on top)."""
+    with emulator(motor()) as server:
+        doc, out = run(*device(server.url, "plant.rate_limit=20"), *VRFT)
+    assert doc["status"] == "ok", doc["error"]
+    rows = [r for r in log_rows(out) if r["y"] and not r["event"].startswith("safe")]
+    asked = np.array([float(r["u"]) for r in rows])
+    applied = np.array([float(r["u_applied"]) for r in rows])
+    assert asked.max() > 5.0 and 0.0 <= applied.min() and applied.max() <= 5.0
+    run_starts = [i for i, r in enumerate(rows) if r["k"] == "0"]
+    steps = np.abs(np.diff(applied))
+    steps[[i - 1 for i in run_starts if i]] = 0.0  # (a new run starts from the safe input)
+    assert steps.max() <= 20 * TS + 5 / 255 + 1e-9
+
+
+def test_a_loop_that_cannot_keep_up_is_aborted_and_one_that_misses_deadlines_fails(run):
+    """Replies 12 ms late at 100 Hz: every sample misses its deadline. Ten in a row abort the run;
+    with that check off, the run's share of misses fails it at its end."""
+    fast = ["data.start=0.1", "data.duration=0.5", "acquire.warmup_s=0", "plant.watchdog_s=1"]
+    with emulator(motor(), latency_ms=12) as server:
+        doc, out = run(*device(server.url, "plant.max_late_in_row=10", "plant.max_deadline_misses=0.01"), *VRFT,
+                       *fast, expect_fail=True)
+        assert doc["error"].startswith("plant.max_late_in_row: 10 samples in a row missed their deadline"), doc["error"]
+        doc, out = run(*device(server.url, "plant.max_deadline_misses=0.01"), *VRFT, *fast, expect_fail=True)
+    assert doc["error"].startswith("plant.max_deadline_misses: 50 of 50 samples (100 %) missed their deadline"), \
+        doc["error"]
+    assert np.loadtxt(out / "stopped_run.csv" if (out / "stopped_run.csv").exists() else out / "experiment.csv",
+                      delimiter=",", skiprows=1).shape[0] == 50  # (the whole run kept)
+
+
 def test_a_prefilter_the_data_cannot_take_is_refused_before_the_experiment(run):
     """On a rig the experiment is not run for nothing: the step that needs repeats is refused first."""
     with emulator(motor()) as server:

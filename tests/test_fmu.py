@@ -46,6 +46,21 @@ def test_the_fmu_motor_is_the_built_in_motor_to_its_integration_error(fmus):
     np.testing.assert_array_equal(fmu_adc.simulate_open_loop(u)[1], adc)
 
 
+def test_parameters_and_start_values_reach_the_fmu(fmus):
+    """plant.parameters and plant.start_values are set before initialisation: 0.3 V moves the motor
+    only without its 0.4 V friction, and the tank starts at its level_start."""
+    from plants.fmu import FMUPlant
+
+    u = np.full(200, 0.3)
+    stuck = FMUPlant(str(fmus["dc_motor"]), "u", "speed", 0.01).simulate_open_loop(u)[1]
+    free = FMUPlant(str(fmus["dc_motor"]), "u", "speed", 0.01, parameters={"friction_v": 0.0}).simulate_open_loop(u)[1]
+    assert np.max(np.abs(stuck)) == 0.0 and free[-1] == pytest.approx(0.3 * 25, rel=0.05)
+    tank = FMUPlant(str(fmus["tank"]), "u", "level", 0.2, parameters={"level_start": 12.0})
+    assert tank.simulate_open_loop(np.zeros(1))[1][0] == pytest.approx(12.0)
+    held = FMUPlant(str(fmus["tank"]), "u", "level", 0.2, start_values={"u": 50.0})
+    assert held.true_output() == 0.0  # (an input's start value: its value until the first sample applies one)
+
+
 def test_vtiger_and_vrft_tune_the_fmu_motor_as_the_built_in_preset(run):
     """The DC motor preset of the V-Tiger paper (noise, PWM, ADC, 50 averaged runs): the FMU gives
     the built-in motor's gains within 1 %, with V-Tiger and with VRFT."""

@@ -234,7 +234,7 @@ class DevicePlant(Plant):
         self.hold_safe("end of a run")
         if self._k and self._run_misses / self._k > self.max_deadline_misses:
             raise PlantError(f"plant.max_deadline_misses: {self._run_misses} of {self._k} samples "
-                             f"({100 * self._run_misses / self._k:.2g} %) missed their deadline, above "
+                             f"({100 * self._run_misses / self._k:.3g} %) missed their deadline, above "
                              f"{100 * self.max_deadline_misses:g} %")
 
     def run_metrics(self) -> dict[str, float]:
