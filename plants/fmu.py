@@ -1,12 +1,12 @@
 """A co-simulation FMU as a plant, stepped one sample at a time through FMPy.
 
-The FMU (FMI 2.0 co-simulation; an FMI 3.0 or model-exchange FMU is refused by name) holds the
+The FMU (FMI 2.0 or 3.0 co-simulation; a model-exchange-only FMU is refused by name) holds the
 plant's physics. Around it this class puts what the loop's hardware adds, as every simulated plant
 of the project has it: the actuator (``input_limits``, ``input_bits`` over that range,
 ``input_delay`` samples of computation delay) and the sensor (white ``noise_std`` from the plant's
 own stream, ``output_range``, ``output_bits``). :meth:`FMUPlant.true_output` is the FMU's output
 before the sensor. One sample: :meth:`output` reads the output variable, :meth:`apply` writes the
-input variable and calls ``fmi2DoStep`` over one ``sample_time``.
+input variable and calls ``doStep`` over one ``sample_time``.
 
 The FMU's variable names, causalities and units are checked against the config with one-line
 errors that name the key (``plant.output: 'sped' is not a variable of dc_motor.fmu; did you mean
@@ -37,8 +37,9 @@ class FMUPlant(Plant):
     Parameters
     ----------
     path : str
-        The ``.fmu`` file (relative paths from the launch folder), or ``example:<name>`` for one of
-        the project's own FMUs (:mod:`plants.fmus`, built once into the user's cache).
+        The ``.fmu`` file (relative paths from the launch folder), or ``example:<name>``
+        (``example:<name>:fmi3``) for one of the project's own FMUs (:mod:`plants.fmus`, built once
+        into the user's cache).
     input, output : str
         The FMU's input variable (u) and output variable (y): real, causality input and output.
     sample_time : float
@@ -84,9 +85,10 @@ class FMUPlant(Plant):
         except Exception as err:  # noqa: BLE001 - FMPy's parse errors are of many types: one line names the file
             raise ConfigError("path", f"{self.path} is not an FMU FMPy can read ({' '.join(str(err).split())[:160]})") \
                 from None
-        if md.fmiVersion != "2.0":
-            raise ConfigError("path", f"{self.path.name} is an FMI {md.fmiVersion} FMU; plant=fmu steps FMI 2.0 "
-                                      "co-simulation FMUs")
+        if md.fmiVersion not in ("2.0", "3.0"):
+            raise ConfigError("path", f"{self.path.name} is an FMI {md.fmiVersion} FMU; plant=fmu steps FMI 2.0 and "
+                                      "3.0 co-simulation FMUs")
+        self._fmi3 = md.fmiVersion == "3.0"
         if md.coSimulation is None:
             raise ConfigError("path", f"{self.path.name} has no co-simulation interface (model exchange only)")
         self.sample_time = checks.positive(sample_time, "sample_time", unit="seconds")
@@ -120,9 +122,10 @@ class FMUPlant(Plant):
             hint = f"; did you mean {close[0]}?" if close else f" (its variables: {', '.join(list(variables)[:12])})"
             raise ConfigError(key, f"{name!r} is not a variable of {self.path.name}{hint}")
         v = variables[name]
-        if v.type != "Real" or v.causality not in causalities:
+        real = "Float64" if self._fmi3 else "Real"
+        if v.type != real or v.causality not in causalities:
             raise ConfigError(key, f"{name!r} of {self.path.name} is a {v.type} of causality {v.causality}; "
-                                   f"{key} must be a Real of causality {' or '.join(causalities)}")
+                                   f"{key} must be a {real} of causality {' or '.join(causalities)}")
         return int(v.valueReference)
 
     def _settings(self, variables: dict[str, Any], values: Mapping[str, Any] | None, key: str,
@@ -139,9 +142,11 @@ class FMUPlant(Plant):
     def _instantiate(self) -> None:
         from fmpy import extract
         from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
 
         folder = extract(str(self.path))
-        fmu = FMU2Slave(guid=self._guid, unzipDirectory=folder, instanceName=self.name, modelIdentifier=self._model_id)
+        fmu = (FMU3Slave if self._fmi3 else FMU2Slave)(guid=self._guid, unzipDirectory=folder, instanceName=self.name,
+                                                       modelIdentifier=self._model_id)
         try:
             fmu.instantiate()
         except Exception as err:  # noqa: BLE001 - a binary that does not load: one line naming the file
@@ -155,17 +160,24 @@ class FMUPlant(Plant):
         if self._fmu is None:
             self._instantiate()
         else:
-            self._call("fmi2Reset", self._fmu.reset)
+            self._call("Reset", self._fmu.reset)
         fmu = self._fmu
-        self._call("fmi2SetupExperiment", lambda: fmu.setupExperiment(startTime=0.0))
+        if not self._fmi3:
+            self._call("fmi2SetupExperiment", lambda: fmu.setupExperiment(startTime=0.0))
         if self._starts:
             vrs, values = zip(*self._starts, strict=True)
-            self._call("fmi2SetReal", lambda: fmu.setReal(list(vrs), list(values)))
-        self._call("fmi2EnterInitializationMode", fmu.enterInitializationMode)
-        self._call("fmi2ExitInitializationMode", fmu.exitInitializationMode)
+            self._call("setting start values", lambda: self._set(list(vrs), list(values)))
+        if self._fmi3:
+            self._call("fmi3EnterInitializationMode", lambda: fmu.enterInitializationMode(startTime=0.0))
+        else:
+            self._call("fmi2EnterInitializationMode", fmu.enterInitializationMode)
+        self._call("ExitInitializationMode", fmu.exitInitializationMode)
         self._t = 0.0
         self._pending = [self._clip(0.0)] * self.input_delay
         self._rng = np.random.default_rng(self.seed if seed is None else seed)
+
+    def _set(self, vrs: list[int], values: list[float]) -> None:
+        (self._fmu.setFloat64 if self._fmi3 else self._fmu.setReal)(vrs, values)
 
     def _call(self, what: str, fn) -> Any:
         try:
@@ -179,7 +191,7 @@ class FMUPlant(Plant):
         """The FMU's output variable, before the sensor's noise, range and resolution."""
         if self._fmu is None:
             self.reset()
-        return float(self._fmu.getReal([self._vr_y])[0])
+        return float((self._fmu.getFloat64 if self._fmi3 else self._fmu.getReal)([self._vr_y])[0])
 
     def output(self) -> float:
         y = self.true_output()
@@ -211,8 +223,8 @@ class FMUPlant(Plant):
         if not np.isfinite(ua):
             raise PlantError(f"plant: the input to the FMU {self.path.name} is not finite at t = {self._t:g} s")
         fmu, t, h = self._fmu, self._t, self.sample_time
-        self._call("fmi2SetReal", lambda: fmu.setReal([self._vr_u], [ua]))
-        self._call("fmi2DoStep", lambda: fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h))
+        self._call("setting the input", lambda: self._set([self._vr_u], [ua]))
+        self._call("DoStep", lambda: fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h))
         self._t = t + h
         return applied
 
@@ -243,8 +255,11 @@ def _fmu_file(path: Any) -> Path:
     if isinstance(path, str) and path.startswith("example:"):
         from plants.fmus import example
 
+        name, _, version = path.split(":", 1)[1].partition(":")
+        if version not in ("", "fmi2", "fmi3"):
+            raise ConfigError("path", f"{path!r}: the version is fmi2 or fmi3 (example:{name}:fmi3)")
         try:
-            return example(path.split(":", 1)[1])
+            return example(name, 3 if version == "fmi3" else 2)
         except ConfigError as err:
             raise ConfigError("path", err.message) from None
     file = Path(checks.text(path, "path")).expanduser()

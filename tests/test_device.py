@@ -196,7 +196,7 @@ def test_input_and_rate_limits_hold_on_every_sample(run):
     rows = [r for r in log_rows(out) if r["y"] and not r["event"].startswith("safe")]
     asked = np.array([float(r["u"]) for r in rows])
     applied = np.array([float(r["u_applied"]) for r in rows])
-    assert asked.max() > 5.0 and 0.0 <= applied.min() and applied.max() <= 5.0
+    assert asked.max() > 5.0 and applied.min() >= 0.0 and applied.max() <= 5.0
     run_starts = [i for i, r in enumerate(rows) if r["k"] == "0"]
     steps = np.abs(np.diff(applied))
     steps[[i - 1 for i in run_starts if i]] = 0.0  # (a new run starts from the safe input)

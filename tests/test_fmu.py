@@ -14,7 +14,7 @@ from helpers import cli
 def fmus():
     from plants.fmus import example
 
-    return {name: example(name) for name in ("dc_motor", "tank")}
+    return {**{name: example(name) for name in ("dc_motor", "tank")}, "dc_motor3": example("dc_motor", 3)}
 
 
 def test_the_fmus_pass_fmpys_validation_and_declare_their_units(fmus):
@@ -27,6 +27,9 @@ def test_the_fmus_pass_fmpys_validation_and_declare_their_units(fmus):
     units = {v.name: (v.causality, v.unit) for v in md.modelVariables}
     assert units["u"] == ("input", "V") and units["speed"] == ("output", "rpm") and units["angle"] == ("output", "deg")
     assert md.coSimulation.modelIdentifier == "dc_motor"
+    md3 = read_model_description(str(fmus["dc_motor3"]))
+    assert md3.fmiVersion == "3.0" and md3.guid == md.guid  # (the same model: its instantiation token is the GUID)
+    assert {v.name: (v.type, v.unit) for v in md3.modelVariables}["speed"] == ("Float64", "rpm")
 
 
 def test_the_fmu_motor_is_the_built_in_motor_to_its_integration_error(fmus):
@@ -44,6 +47,9 @@ def test_the_fmu_motor_is_the_built_in_motor_to_its_integration_error(fmus):
     fmu_adc = FMUPlant(str(fmus["dc_motor"]), "u", "speed", 0.01, input_limits=[0, 5], input_bits=8, input_delay=1,
                        output_range=[0, 100], output_bits=12)
     np.testing.assert_array_equal(fmu_adc.simulate_open_loop(u)[1], adc)
+    fmi3 = FMUPlant(str(fmus["dc_motor3"]), "u", "speed", 0.01, input_limits=[0, 5], input_bits=8, input_delay=1,
+                    output_range=[0, 100], output_bits=12)
+    np.testing.assert_array_equal(fmi3.simulate_open_loop(u)[1], adc)  # (FMI 3.0: the same core, the same numbers)
 
 
 def test_parameters_and_start_values_reach_the_fmu(fmus):
@@ -86,6 +92,8 @@ def test_mvrft_d_runs_on_the_fmu_servo_and_finds_a_dead_zone(run):
     assert d["verdict"] == "improved" and d["metrics"]["J"] < 0.5 * d["metrics"]["J0"]
     assert 0.1 < d["params"]["a"] < 0.6  # V: the friction is 0.4 V
     assert d["metrics"]["J"] < m["metrics"]["J"]
+    d3, _ = run("experiment=mvrft_d_fmu_servo", "plant=fmu_servo", "method=mvrft_d", "plant.path=example:dc_motor:fmi3")
+    assert d3["params"] == d["params"]  # (the FMI 3.0 build of the same FMU)
 
 
 BAD = {

@@ -15,9 +15,10 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("build", help="build one FMU")
     b.add_argument("name", choices=sorted(MODELS))
     b.add_argument("--out", help="the FMU file to write (default: NAME.fmu)")
+    b.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="the FMI version (default 2)")
     args = parser.parse_args(argv)
     try:
-        path = build(args.name, args.out or f"{args.name}.fmu")
+        path = build(args.name, args.out or f"{args.name}.fmu", args.fmi)
     except RuntimeError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1

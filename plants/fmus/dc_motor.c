@@ -21,4 +21,4 @@ static void derivatives(const double *v, const double *x, double *dx) {
 
 static void outputs(double *v, const double *x) { v[V_shaft_speed] = x[1]; v[V_speed] = x[2]; v[V_angle] = x[3]; }
 
-#include "fmi2_slave.c"
+#include SLAVE  /* (model.h: the FMI 2.0 or 3.0 slave) */

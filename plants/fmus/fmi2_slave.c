@@ -4,33 +4,21 @@
  *   initial_states(v, x)   the states at the end of initialisation, from the variables v;
  *   derivatives(v, x, dx)  dx/dt, with the inputs and parameters in v held over the step;
  *   outputs(v, x)          the output variables in v from the states.
- * fmi2DoStep integrates with classical Runge-Kutta (RK4) in equal sub-steps no longer than the
- * variable max_step. Every function of the standard is exported; those a co-simulation slave of
- * real variables does not support return fmi2Error.
+ * fmi2DoStep integrates them with slave_core.c's RK4. Every function of the standard is exported;
+ * those a co-simulation slave of real variables does not support return fmi2Error.
  */
-#include <math.h>
-#include <stdlib.h>
-#include <string.h>
 #include "fmi2Functions.h"
+#include "slave_core.c"
 
 typedef struct {
-    double v[NV];
-    double x[NX > 0 ? NX : 1];
-    double t;
-    int initialised;
+    Core core;
     fmi2CallbackFunctions cb;
     fmi2String name;
 } Instance;
 
-static void start_values(Instance *m) {
-    memcpy(m->v, START, sizeof(START));
-    memset(m->x, 0, sizeof(m->x));
-    m->t = 0.0;
-    m->initialised = 0;
-}
-
-static void fail(Instance *m, const char *message) {
-    if (m && m->cb.logger) m->cb.logger(m->cb.componentEnvironment, m->name, fmi2Error, "error", message);
+static fmi2Status fail(Instance *m, const char *message) {
+    if (message && m && m->cb.logger) m->cb.logger(m->cb.componentEnvironment, m->name, fmi2Error, "error", message);
+    return message ? fmi2Error : fmi2OK;
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -47,7 +35,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     if (!m) return NULL;
     if (cb) m->cb = *cb;
     m->name = name;
-    start_values(m);
+    core_start(&m->core);
     return m;
 }
 
@@ -56,68 +44,28 @@ void fmi2FreeInstance(fmi2Component c) { free(c); }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_defined, fmi2Real tol, fmi2Real start,
                                fmi2Boolean stop_defined, fmi2Real stop) {
     (void)tol_defined; (void)tol; (void)stop_defined; (void)stop;
-    ((Instance *)c)->t = start;
+    ((Instance *)c)->core.t = start;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    Instance *m = (Instance *)c;
-    if (!(m->v[V_max_step] > 0.0)) { fail(m, "max_step must be positive"); return fmi2Error; }
-    initial_states(m->v, m->x);
-    outputs(m->v, m->x);
-    m->initialised = 1;
-    return fmi2OK;
-}
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return fail((Instance *)c, core_init(&((Instance *)c)->core)); }
 
 fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
-fmi2Status fmi2Reset(fmi2Component c) { start_values((Instance *)c); return fmi2OK; }
+fmi2Status fmi2Reset(fmi2Component c) { core_start(&((Instance *)c)->core); return fmi2OK; }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
-    Instance *m = (Instance *)c;
-    for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= NV) { fail(m, "unknown value reference"); return fmi2Error; }
-        value[i] = m->v[vr[i]];
-    }
-    return fmi2OK;
+    return fail((Instance *)c, core_get(&((Instance *)c)->core, vr, n, value));
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
-    Instance *m = (Instance *)c;
-    for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= NV) { fail(m, "unknown value reference"); return fmi2Error; }
-        if (m->initialised && !SETTABLE_AFTER_INIT[vr[i]]) { fail(m, "a parameter is fixed after initialisation"); return fmi2Error; }
-        m->v[vr[i]] = value[i];
-    }
-    return fmi2OK;
-}
-
-static void rk4(Instance *m, double h) {
-    double k1[NX], k2[NX], k3[NX], k4[NX], xt[NX];
-    int i;
-    derivatives(m->v, m->x, k1);
-    for (i = 0; i < NX; i++) xt[i] = m->x[i] + 0.5 * h * k1[i];
-    derivatives(m->v, xt, k2);
-    for (i = 0; i < NX; i++) xt[i] = m->x[i] + 0.5 * h * k2[i];
-    derivatives(m->v, xt, k3);
-    for (i = 0; i < NX; i++) xt[i] = m->x[i] + h * k3[i];
-    derivatives(m->v, xt, k4);
-    for (i = 0; i < NX; i++) m->x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    return fail((Instance *)c, core_set(&((Instance *)c)->core, vr, n, value));
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean new_step) {
-    Instance *m = (Instance *)c;
     (void)new_step;
-    if (!m->initialised) { fail(m, "doStep before initialisation"); return fmi2Error; }
-    if (h <= 0.0) { fail(m, "the step size must be positive"); return fmi2Error; }
-    int n = (int)ceil(h / m->v[V_max_step] - 1e-9);
-    if (n < 1) n = 1;
-    for (int k = 0; k < n; k++) rk4(m, h / n);
-    for (int i = 0; i < NX; i++) if (!isfinite(m->x[i])) { fail(m, "the state is not finite"); return fmi2Error; }
-    outputs(m->v, m->x);
-    m->t = t + h;
-    return fmi2OK;
+    return fail((Instance *)c, core_step(&((Instance *)c)->core, t, h));
 }
 
 /* What a slave of real variables does not support. */

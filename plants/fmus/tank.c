@@ -23,4 +23,4 @@ static void outputs(double *v, const double *x) {
     v[V_outflow] = v[V_outlet] * sqrt(2.0 * G_CM_S2 * h);
 }
 
-#include "fmi2_slave.c"
+#include SLAVE  /* (model.h: the FMI 2.0 or 3.0 slave) */
