@@ -10,13 +10,32 @@ def test_an_unstable_tuned_loop(run):
 
 
 def test_a_plant_that_never_left_its_dead_zone(run):
-    """A PI with the default gains on the USM: the motor never moves, CMA-ES stays at cost 0."""
-    doc, _ = run("plant=usm_load", "method=mvrft_d", "controller=pi")
+    """A PI with the default gains on the USM: the motor never moves; within a box where every
+    candidate dead zone exceeds the whole input record, CMA-ES stays at its start, cost 0."""
+    doc, _ = run("plant=usm_load", "method=mvrft_d", "controller=pi", "controller.bounds={lb:[0,0],ub:[1,1]}",
+                 "method.a0=85", "method.a_bounds=[80,90]")  # (a dead zone above every u0: a flat cost)
     assert doc["status"] == "ok" and doc["verdict"] == "suspect"
+    assert doc["params"] == {"KP": 0.45, "KI": 0.2, "a": 85.0}
     text = " ".join(doc["reasons"])
-    assert "the output hardly moves in the initial experiment" in text
-    assert "the optimiser never left its start point" in text
-    assert "is not below the initial controller's J0" in text
+    assert "the output hardly moves in the initial experiment" in text and "never have left its dead zone" in text
+
+
+def test_an_optimiser_that_never_left_its_start_point_is_suspect():
+    """A search whose every iteration kept the first cost and whose answer is θ0."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from pipeline.stages.verdict import _search
+
+    found = {"suspect": []}
+    stuck = SimpleNamespace(history=[2.0, 2.0, 2.0, 2.0], controller_theta=np.array([0.45, 0.2]))
+    _search(found, stuck, np.array([0.45, 0.2]))
+    assert found["suspect"] == ["the optimiser never left its start point (best cost 2 from the first iteration): "
+                                "the data may not constrain the parameters"]
+    moved = SimpleNamespace(history=[2.0, 1.0, 1.0], controller_theta=np.array([0.5, 0.2]))
+    _search(found, moved, np.array([0.45, 0.2]))
+    assert len(found["suspect"]) == 1
 
 
 def test_a_saturated_actuator(run):
@@ -72,7 +91,7 @@ def test_hardly_moves_speaks_of_a_dead_zone_only_where_there_is_one(run):
                   "reference_model@method.reference_model=unit_second_order")
     said = [r for r in slow["reasons"] if "hardly moves" in r]
     assert slow["verdict"] == "suspect" and said and "dead zone" not in said[0], slow["reasons"]
-    usm, _ = run("plant=usm_load", "method=mvrft_d", "controller=pi")
+    usm, _ = run("plant=usm_load", "method=mvrft_d", "controller=pi", "controller.bounds={lb:[0,0],ub:[400,4]}")
     assert any("never have left its dead zone" in r for r in usm["reasons"])
 
 
