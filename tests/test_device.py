@@ -328,3 +328,20 @@ def test_the_documented_sessions_run_against_the_emulators_the_document_starts(s
         for proc in procs:
             proc.terminate()
             proc.wait(30)
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["plant=dc_moto", "--serial", "socket://127.0.0.1:0"], "error: plant=dc_moto: no such option of plant (did you "
+                                                            "mean plant=dc_motor?)"),
+    (["plant=dc_motor", "plant.nosie_std=1", "--serial", "socket://127.0.0.1:0"],
+     "error: plant.nosie_std: not a key of plant: did you mean plant.noise_std?"),
+    (["plant=device", "plant.url=socket://127.0.0.1:9", "--serial", "socket://127.0.0.1:0"],
+     "error: plant: DevicePlant is not a simulated plant to emulate"),
+    (["plant=dc_motor", "--serial", "tcp://127.0.0.1:5555"], "error: --serial: tcp://127.0.0.1:5555 is not socket://HOST:PORT"),
+])
+def test_the_emulator_refuses_bad_input_in_one_line(capsys, argv, message):
+    from pipeline.tools.emulate import main
+
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(message) and "\n" not in err, err

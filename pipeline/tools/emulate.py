@@ -23,11 +23,16 @@ def compose_plant(overrides: list[str]) -> Plant:
     """The plant ``python -m pipeline <overrides>`` would build (its errors name ``plant.<key>``)."""
     from pipeline.config.compose import instantiate_group
     from pipeline.config.context import compose_config
+    from pipeline.config.overrides import hydra_error
 
     try:
         cfg = compose_config(overrides)
     except Exception as err:  # noqa: BLE001 - Hydra's override and composition errors: one line
-        raise ConfigError("", one_line(err)) from None
+        raise ConfigError("", hydra_error(err, overrides)) from None
+    target = str(cfg.plant.get("_target_", "")) if cfg.get("plant") is not None else ""
+    if target.startswith(("plants.device.", "pipeline.data.")):  # (refused before it is built: no device is opened)
+        raise ConfigError("plant", f"{target.rpartition('.')[2]} is not a simulated plant to emulate (plant=dc_motor, "
+                                   "usm, g1, fmu_dc_motor, ...)")
     plant = instantiate_group(cfg, "plant")
     if not isinstance(plant, Plant) or not plant.simulated:
         raise ConfigError("plant", f"{type(plant).__name__} is not a simulated plant to emulate (plant=dc_motor, usm, "
