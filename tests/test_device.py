@@ -91,14 +91,27 @@ def test_a_vrft_session_gives_the_simulators_gains_in_real_time(run):
     assert any("prediction is not checked" in n for n in doc["notes"])  # (no extra experiments on a rig)
 
 
-def test_vtiger_on_the_emulator_gives_the_simulators_gains(run):
+#: OPC UA as the emulator serves it (the applied node: the PWM's resolution, which the simulator records too).
+OPCUA = ["plant.transport=opcua", "plant.input_node='ns=2;s=u'", "plant.output_node='ns=2;s=y'",
+         "plant.applied_node='ns=2;s=u_applied'"]
+
+
+@pytest.mark.cli
+def test_vtiger_on_the_serial_and_opc_ua_emulators_gives_the_simulators_gains(run):
+    """The V-Tiger DC-motor session (one run) on both transports; VRFT's on both is the documented
+    session (docs/devices.md, run by the test below)."""
+    from helpers import free_port
+
     args = ["experiment=vtiger_dc_motor", "method=vtiger", "acquire.repeats=1", "validate.repeats=1",
             "acquire.warmup_s=1", "method.prefilter=[remove_offset]", "~method.max_frf_error"]
     sim, _ = run("plant=dc_motor", "plant.noise_std_rpm=0", *args)
     with emulator(motor()) as server:
-        doc, _ = run(*device(server.url, "controller=pid_dc_motor"), *args)
-    assert doc["status"] == "ok", doc["error"]
-    assert doc["params"] == pytest.approx(sim["params"], rel=1e-9)
+        serial, _ = run(*device(server.url, "controller=pid_dc_motor"), *args)
+    with emulator_process(serve=("--opcua", f"opc.tcp://127.0.0.1:{free_port()}/")) as url:
+        opcua, _ = run(*device(url, "controller=pid_dc_motor"), *OPCUA, *args)
+    for doc in (serial, opcua):
+        assert doc["status"] == "ok", doc["error"]
+        assert doc["params"] == pytest.approx(sim["params"], rel=1e-9)
 
 
 def test_frit_rls_tunes_online_in_real_time_on_the_emulated_motor(run):
@@ -269,21 +282,13 @@ def test_ctrl_c_sends_the_safe_input_and_the_run_is_killed_not_running(tmp_path,
 
 
 @pytest.mark.cli
-def test_an_opc_ua_session_gives_the_simulators_gains_and_a_silent_server_the_safe_input(run, tmp_path):
-    """OPC UA (asyncua): the output node read, the input node written, the emulator's reset method
-    between runs; then a server that stops answering writes trips the watchdog."""
+def test_an_opc_ua_server_that_stops_answering_gets_the_safe_input(run, tmp_path):
+    """OPC UA (asyncua): a server that stops answering writes trips the watchdog."""
     from helpers import free_port
 
-    sim, _ = run("plant=dc_motor", "plant.noise_std_rpm=0", *VRFT)
-    opcua = ["plant.transport=opcua", "plant.input_node='ns=2;s=u'", "plant.output_node='ns=2;s=y'",
-             "plant.applied_node='ns=2;s=u_applied'"]  # (the PWM's resolution: the simulator records it too)
-    with emulator_process(serve=("--opcua", f"opc.tcp://127.0.0.1:{free_port()}/")) as url:
-        doc, _ = run(*device(url), *opcua, *VRFT)
-    assert doc["status"] == "ok", doc["error"]
-    assert doc["params"] == pytest.approx(sim["params"], rel=1e-9)
     log = tmp_path / "requests.csv"
     with emulator_process("--stop-after=100", log=log, serve=("--opcua", f"opc.tcp://127.0.0.1:{free_port()}/")) as url:
-        doc, out = run(*device(url), *opcua, "plant.watchdog_s=0.3", *VRFT, expect_fail=True)
+        doc, out = run(*device(url), *OPCUA, "plant.watchdog_s=0.3", *VRFT, expect_fail=True)
     assert doc["error"].startswith("plant.watchdog_s: opc.tcp://127.0.0.1:") and "did not answer a write" in doc["error"]
     assert np.loadtxt(out / "experiment.csv", delimiter=",", skiprows=1).shape[0] >= 98
     rows = log_rows(out)  # (the server is stuck in the write it did not answer: the safe input was sent, not taken)
