@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -138,6 +139,11 @@ class Plant(ABC):
         """Release what the plant holds (a device: the safe input, then disconnect)."""
         return None
 
+    @property
+    def where(self) -> str:
+        """The plant as a plan names it (a device: with its address)."""
+        return self.name
+
     def limits_text(self) -> list[str]:
         """The limits that hold on this plant's input and output, in words (a dry run prints them)."""
         lim = self.input_range
@@ -149,22 +155,28 @@ class Plant(ABC):
         self.reset(seed)
         y = np.full(u.size, np.nan)
         ua = np.full(u.size, np.nan)
-        k = 0
-        try:
+        done = 0
+        with guarded_run(self, lambda: {"r": u[:done], "u": ua[:done], "y": y[:done]}):
             for k in range(u.size):
                 y[k] = self.output()
                 ua[k] = self.apply(float(u[k]))
-            self.finish()
-        except BaseException as err:
-            self.hold_safe("stopped")
-            keep_partial(err, r=u[:k], u=ua[:k], y=y[:k])  # (the samples complete when it stopped)
-            raise
+                done = k + 1
         return ua, y
 
 
-def keep_partial(err: BaseException, **signals: np.ndarray) -> None:
-    """Attach the samples a loop had recorded when ``err`` stopped it (``err.partial``: name → array),
-    so that the run's files keep every one of them."""
-    if getattr(err, "partial", None) is None:
-        with contextlib.suppress(AttributeError):  # (an exception type without a __dict__)
-            err.partial = {k: np.asarray(v, dtype=float).copy() for k, v in signals.items()}  # type: ignore[attr-defined]
+@contextlib.contextmanager
+def guarded_run(plant: Plant, recorded: Callable[[], dict[str, np.ndarray]]) -> Iterator[None]:
+    """One run of a loop on ``plant``: :meth:`Plant.finish` at its end; on any error or interrupt
+    (the device's own faults, Ctrl-C) the safe input, and the samples ``recorded()`` gives at that
+    moment attached to the exception (``err.partial``: name → array), so that the run's files keep
+    every one of them."""
+    try:
+        yield
+        plant.finish()
+    except BaseException as err:
+        plant.hold_safe("stopped")
+        if getattr(err, "partial", None) is None:
+            with contextlib.suppress(AttributeError):  # (an exception type without a __dict__)
+                err.partial = {k: np.asarray(v, dtype=float).copy()  # type: ignore[attr-defined]
+                               for k, v in recorded().items()}
+        raise

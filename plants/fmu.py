@@ -154,6 +154,7 @@ class FMUPlant(Plant):
             raise ConfigError("path", f"{self.path.name} cannot be instantiated on this platform "
                                       f"({' '.join(str(err).split())[:160]})") from None
         self._fmu = fmu
+        self._get, self._set = (fmu.getFloat64, fmu.setFloat64) if self._fmi3 else (fmu.getReal, fmu.setReal)
         self._finalizer = weakref.finalize(self, _release, fmu, folder)
 
     def reset(self, seed: int | None = None) -> None:
@@ -163,12 +164,12 @@ class FMUPlant(Plant):
             self._call("Reset", self._fmu.reset)
         fmu = self._fmu
         if not self._fmi3:
-            self._call("fmi2SetupExperiment", lambda: fmu.setupExperiment(startTime=0.0))
+            self._call("fmi2SetupExperiment", fmu.setupExperiment, startTime=0.0)
         if self._starts:
             vrs, values = zip(*self._starts, strict=True)
-            self._call("setting start values", lambda: self._set(list(vrs), list(values)))
+            self._call("setting start values", self._set, list(vrs), list(values))
         if self._fmi3:
-            self._call("fmi3EnterInitializationMode", lambda: fmu.enterInitializationMode(startTime=0.0))
+            self._call("fmi3EnterInitializationMode", fmu.enterInitializationMode, startTime=0.0)
         else:
             self._call("fmi2EnterInitializationMode", fmu.enterInitializationMode)
         self._call("ExitInitializationMode", fmu.exitInitializationMode)
@@ -176,12 +177,9 @@ class FMUPlant(Plant):
         self._pending = [self._clip(0.0)] * self.input_delay
         self._rng = np.random.default_rng(self.seed if seed is None else seed)
 
-    def _set(self, vrs: list[int], values: list[float]) -> None:
-        (self._fmu.setFloat64 if self._fmi3 else self._fmu.setReal)(vrs, values)
-
-    def _call(self, what: str, fn) -> Any:
+    def _call(self, what: str, fn, *args: Any, **kwargs: Any) -> Any:
         try:
-            return fn()
+            return fn(*args, **kwargs)
         except Exception as err:  # noqa: BLE001 - FMPy raises FMICallException and OSError: one line naming the FMU
             raise PlantError(f"plant: the FMU {self.path.name} failed in {what} at t = {getattr(self, '_t', 0.0):g} s "
                              f"({' '.join(str(err).split())[:160]})") from None
@@ -191,7 +189,7 @@ class FMUPlant(Plant):
         """The FMU's output variable, before the sensor's noise, range and resolution."""
         if self._fmu is None:
             self.reset()
-        return float((self._fmu.getFloat64 if self._fmi3 else self._fmu.getReal)([self._vr_y])[0])
+        return float(self._get([self._vr_y])[0])
 
     def output(self) -> float:
         y = self.true_output()
@@ -222,10 +220,10 @@ class FMUPlant(Plant):
             self.reset()
         if not np.isfinite(ua):
             raise PlantError(f"plant: the input to the FMU {self.path.name} is not finite at t = {self._t:g} s")
-        fmu, t, h = self._fmu, self._t, self.sample_time
-        self._call("setting the input", lambda: self._set([self._vr_u], [ua]))
-        self._call("DoStep", lambda: fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h))
-        self._t = t + h
+        self._call("setting the input", self._set, [self._vr_u], [ua])
+        self._call("DoStep", self._fmu.doStep, currentCommunicationPoint=self._t,
+                   communicationStepSize=self.sample_time)
+        self._t += self.sample_time
         return applied
 
     @property
@@ -233,7 +231,7 @@ class FMUPlant(Plant):
         return self.input_limits
 
     def __getstate__(self) -> dict[str, Any]:  # (a sweep's worker builds its own instance)
-        state = {k: v for k, v in self.__dict__.items() if k not in ("_fmu", "_finalizer", "_rng")}
+        state = {k: v for k, v in self.__dict__.items() if k not in ("_fmu", "_finalizer", "_rng", "_get", "_set")}
         state["_fmu"] = None
         return state
 

@@ -70,6 +70,13 @@ class Signal(ABC):
     def generate(self, ts: float) -> tuple[np.ndarray, np.ndarray]:
         """Return (t, signal) sampled at ``ts``."""
 
+    def sampled(self, ts: float, key: str = "data") -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`generate`, its errors named under the config key ``key`` (``data.duration: …``)."""
+        try:
+            return self.generate(ts)
+        except ConfigError as err:
+            raise err.within(key) from None
+
     def step_time(self, t: np.ndarray, x: np.ndarray) -> float:
         """When a step-like signal steps (its ``start``)."""
         return float(self.start)

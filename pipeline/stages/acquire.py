@@ -51,10 +51,7 @@ def acquire(plant: Plant, source: Signal, controller: LinearController | None, t
     if source is None:
         raise ConfigError("data", "a simulated plant needs a data source (data=step|sinusoid|square|prbs|...)")
     ts = plant.sample_time
-    try:
-        t, sig = source.generate(ts)
-    except ConfigError as err:
-        raise err.within("data") from None
+    t, sig = source.sampled(ts)
     n_warm = int(round(settings.warmup_s / ts))
     checks.samples(n_warm, "acquire.warmup_s", f"{settings.warmup_s:g} s is {n_warm:,} samples of {ts:g} s")
     checks.samples(sig.size * settings.repeats, "acquire.repeats", f"{settings.repeats} runs of {sig.size:,} samples "

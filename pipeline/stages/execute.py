@@ -44,7 +44,6 @@ def execute(run: RunConfig, launch_dir: Path, job: JobState, progress: Progress 
         return
     job.ts = plant.sample_time
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
         plant.record_to(out_dir / "device.csv")
     try:
         _stages(run, launch_dir, job, progress)
@@ -150,10 +149,7 @@ def validation_reference(run: RunConfig, ts: float, n: int) -> np.ndarray | None
     source = run.components.validation_source
     if source is None:
         return None
-    try:
-        reference = source.generate(ts)[1]
-    except ConfigError as err:
-        raise err.within("validate.reference") from None
+    reference = source.sampled(ts, "validate.reference")[1]
     if reference.size != n:
         raise ConfigError("validate.reference.duration", "must give as many samples as the initial experiment")
     return reference

@@ -19,7 +19,7 @@ import numpy as np
 from methods.base import Tuner
 from methods.core.results import LoopController
 from methods.core.transfer import DiscreteTF, FilterState, realise
-from plants.base import Plant, keep_partial
+from plants.base import Plant, guarded_run
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,30 +62,24 @@ def closed_loop(plant: Plant, controller: LoopController | DiscreteTF, r: np.nda
     y = np.empty(n)
     known = plant.true_output() is not None
     y_true = np.empty(n) if known else None
-    k = 0
-    try:
-        with np.errstate(over="ignore", invalid="ignore"):
-            for k in range(n):
+    done = 0
+    with guarded_run(plant, lambda: {"r": r[:done], "u": u[:done], "y": y[:done]}), \
+            np.errstate(over="ignore", invalid="ignore"):
+        for k in range(n):
+            if known:
+                y_true[k] = plant.true_output()
+            y[k] = plant.output()
+            v = ctrl.step(float(r[k]) - y[k]) if ref is None else ref.step(float(r[k])) - ctrl.step(y[k])
+            if compensator is not None:
+                v = compensator(v)
+            u[k] = plant.apply(v)
+            done = k + 1
+            if not np.isfinite(y[k]) or abs(y[k]) > 1e150:
+                u[k + 1:] = np.nan
+                y[k + 1:] = np.nan
                 if known:
-                    y_true[k] = plant.true_output()
-                y[k] = plant.output()
-                v = ctrl.step(float(r[k]) - y[k]) if ref is None else ref.step(float(r[k])) - ctrl.step(y[k])
-                if compensator is not None:
-                    v = compensator(v)
-                u[k] = plant.apply(v)
-                if not np.isfinite(y[k]) or abs(y[k]) > 1e150:
-                    u[k + 1:] = np.nan
-                    y[k + 1:] = np.nan
-                    if known:
-                        y_true[k + 1:] = np.nan
-                    break
-            else:
-                k = n
-        plant.finish()
-    except BaseException as err:  # (an interrupt, a device's fault: the safe input, and the samples kept)
-        plant.hold_safe("stopped")
-        keep_partial(err, r=r[:k], u=u[:k], y=y[:k])
-        raise
+                    y_true[k + 1:] = np.nan
+                break
     return LoopData(r=r, u=u, y=y, y_true=y_true)
 
 
@@ -162,16 +156,10 @@ def simulate(plant: Plant, tuner: Tuner, r: np.ndarray, seed: int | None) -> tup
     y: list[float] = []
     keep_u, keep_y = u.append, y.append
     t0 = time.perf_counter()
-    try:
+    with guarded_run(plant, lambda: {"r": r[:len(u)], "u": np.array(u), "y": np.array(y[:len(u)])}):
         for rk in r.tolist():  # (plain floats: a NumPy element costs more than the sample)
             yk = output()
             keep_y(yk)
             keep_u(apply(step(rk, yk)))
-        plant.finish()
-    except BaseException as err:  # (an interrupt, a device's fault: the safe input, and the samples kept)
-        plant.hold_safe("stopped")
-        k = len(u)
-        keep_partial(err, r=r[:k], u=np.array(u), y=np.array(y[:k]))
-        raise
     elapsed = time.perf_counter() - t0
     return np.array(u, dtype=float), np.array(y, dtype=float), elapsed

@@ -31,15 +31,12 @@ def plan_lines(run: RunConfig) -> list[str]:
     if isinstance(plant, MIMOPlant):
         raise ConfigError("acquire.dry_run", "a dry run of a multivariable plant is not planned yet")
     ts = plant.sample_time
-    try:
-        _, sig = source.generate(ts)
-    except ConfigError as err:
-        raise err.within("data") from None
+    _, sig = source.sampled(ts)
     acq, val = settings.acquire, settings.validate
     n_warm = int(round(acq.warmup_s / ts))
     per_run = sig.size + n_warm
     lines = ["dry run: nothing was sent to the plant",
-             f"plant {plant.name}{' at ' + plant.url if hasattr(plant, 'url') else ''}: sample time {ts:g} s"]
+             f"plant {plant.where}: sample time {ts:g} s"]
     what = "reference" if acq.loop == "closed" else "input"
     how = (f"closed loop with the initial controller {acq.initial_params}" if acq.loop == "closed"
            else "open loop: u is the data signal")
@@ -52,7 +49,7 @@ def plan_lines(run: RunConfig) -> list[str]:
     if not online:
         n_val = per_run * val.repeats
         lines.append(f"validate: the tuned controller, {_span(n_val * ts, n_val, ts, val.repeats)}")
-        total += per_run * val.repeats
+        total += n_val
     lines.append(f"in all: at least {total * ts:g} s on the plant")
     lines.append("limits: " + ", ".join(plant.limits_text()))
     return lines

@@ -46,10 +46,7 @@ def tune_online(method: OnlineMethod, plant: Plant, source: Signal, controller: 
                 streams: Streams) -> tuple[Experiment, TuningResult]:
     """Simulate the loop with the online tuner; return the experiment and the tuning result."""
     ts = plant.sample_time
-    try:
-        t, r = source.generate(ts)
-    except ConfigError as err:
-        raise err.within("data") from None
+    t, r = source.sampled(ts)
     tuner = method.tuner(controller, theta0)
     seed = streams.acquisition(0)
     u, y, elapsed = simulate(plant, tuner, r, seed)

@@ -68,7 +68,8 @@ class SerialLink(Link):
             raise PlantError(f"plant: {self.url} answered ID? with {' '.join(reply.fields)!r}, not '<name> <ts>'")
         return reply.fields[0], float(reply.fields[1])
 
-    def _ask(self, command: str, value: float | None = None) -> Reply:
+    def _ask(self, command: str, value: float | None = None, refusal: bool = False) -> Reply:
+        """The device's reply to one request (``refusal``: an ``ERR`` reply is returned, not raised)."""
         import serial
 
         self._seq += 1
@@ -81,7 +82,7 @@ class SerialLink(Link):
                 line = self._port.readline()
                 reply = parse_reply(line) if line.endswith(b"\n") else None
                 if reply is not None and reply.seq == seq:
-                    if reply.kind == "ERR":
+                    if reply.kind == "ERR" and not refusal:
                         raise PlantError(f"plant: the device refused {command}: {' '.join(reply.fields)}")
                     return reply
                 if time.perf_counter() >= deadline:  # (a stale reply, a cut or garbled line: keep reading until then)
@@ -101,13 +102,7 @@ class SerialLink(Link):
         return reply.number() if reply.fields else u
 
     def reset(self) -> bool:
-        try:
-            self._ask("RESET")
-        except PlantError as err:
-            if "refused" in str(err):
-                return False
-            raise
-        return True
+        return self._ask("RESET", refusal=True).kind != "ERR"
 
     def close(self) -> None:
         if self._port is not None:

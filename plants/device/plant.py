@@ -113,7 +113,8 @@ class DevicePlant(Plant):
         self._k = 0
         self._t0 = self._t_session = 0.0  # (set when it connects)
         self._u_prev = self.safe_input
-        self.stats = {"samples": 0, "deadline_misses": 0, "max_late_ms": 0.0, "min_slack_ms": math.inf}
+        self.stats = {"samples": 0, "deadline_misses": 0, "min_slack_ms": math.inf}
+        self._held = False  # (the safe input applied and acknowledged since the last sample's input)
         self._run_misses = self._in_row = 0
 
     # -- connection, log and runs -----------------------------------------------------------
@@ -131,6 +132,7 @@ class DevicePlant(Plant):
 
     def record_to(self, path: Path) -> None:
         """Write every exchange with the device to ``path`` (CSV, one line per event, flushed as written)."""
+        path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(path, "a", buffering=1)  # noqa: SIM115 - kept open for the session, closed by close()
         if self._log.tell() == 0:
             self._log.write("run,k,t_s,y,u,u_applied,late_ms,event\n")
@@ -149,8 +151,7 @@ class DevicePlant(Plant):
         if self.reset_by == "command":
             if not self._link.reset():
                 raise ConfigError("plant.reset", f"the device at {self.url} does not support RESET: use "
-                                                 "plant.reset=rest "
-                                           "with plant.rest_s")
+                                                 "plant.reset=rest with plant.rest_s")
         elif self.rest_s:
             time.sleep(self.rest_s)
         self._run += 1
@@ -189,6 +190,7 @@ class DevicePlant(Plant):
         if self.rate_limit is not None:
             step = self.rate_limit * self.sample_time
             v = min(max(v, self._u_prev - step), self._u_prev + step)
+        self._held = False
         try:
             applied = self._link.apply(v)
         except PlantError as err:
@@ -197,7 +199,6 @@ class DevicePlant(Plant):
         missed = late > 0
         self._note(self._y, u, applied, f"{max(late, 0) * 1e3:.3f}", "late" if missed else "")
         self.stats["samples"] += 1
-        self.stats["max_late_ms"] = max(self.stats["max_late_ms"], late * 1e3)
         self.stats["min_slack_ms"] = min(self.stats["min_slack_ms"], -late * 1e3)  # (time to spare before the tick)
         if missed:
             self.stats["deadline_misses"] += 1
@@ -214,11 +215,13 @@ class DevicePlant(Plant):
 
     # -- safety ------------------------------------------------------------------------------
     def hold_safe(self, why: str = "") -> None:
-        """Apply the safe input now (a device that does not answer: tried once, then left)."""
-        if self._link is None:
+        """Apply the safe input now, unless the device has acknowledged it since the last sample (a
+        device that does not answer: tried each time it is asked)."""
+        if self._link is None or self._held:
             return
         try:
             self._link.apply(self.safe_input)
+            self._held = True
             self._note(u=self.safe_input, applied=self.safe_input, event=f"safe input ({why})" if why else "safe input")
         except PlantError as err:
             self._note(u=self.safe_input, event=f"safe input not acknowledged ({why}): {err}")
@@ -238,15 +241,18 @@ class DevicePlant(Plant):
                              f"{100 * self.max_deadline_misses:g} %")
 
     def run_metrics(self) -> dict[str, float]:
-        n = self.stats["samples"]
+        n, slack = self.stats["samples"], float(self.stats["min_slack_ms"])
         return {"device_samples": float(n), "deadline_misses": float(self.stats["deadline_misses"]),
                 "deadline_miss_pct": 100.0 * self.stats["deadline_misses"] / n if n else 0.0,
-                "max_late_ms": float(self.stats["max_late_ms"]),
-                **({"min_slack_ms": float(self.stats["min_slack_ms"])} if n else {})}
+                "max_late_ms": max(0.0, -slack) if n else 0.0, **({"min_slack_ms": slack} if n else {})}
 
     @property
     def input_range(self) -> tuple[float, float]:
         return self.input_limits
+
+    @property
+    def where(self) -> str:
+        return f"{self.name} at {self.url}"
 
     def limits_text(self) -> list[str]:
         unit = self.input_unit or "units"
