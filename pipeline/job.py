@@ -30,7 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from methods.core.errors import one_line
 from pipeline import config
-from pipeline.config.context import JobContext, config_values, default_values, job_context
+from pipeline.config.context import JobContext, config_values, job_context, raw_values
 from pipeline.config.environment import LAUNCHER_ENV, sweep_size
 from pipeline.config.schema import Settings, TrackingSettings
 from pipeline.record import artifacts, names
@@ -56,7 +56,7 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
         return _dry_run(cfg, ctx)
     first = config.early(cfg)
     tracker, untracked = open_tracker(ctx, first.tracking, first.seed, lambda: names.short_params(
-        ctx.choices, config_values(cfg), default_values(ctx.choices), ctx.typed_keys))
+        ctx.choices, config_values(cfg), names.changed_keys(raw_values(cfg), ctx.typed_keys)))
 
     def progress(step: int, best: float) -> None:
         if tracker is not None:

@@ -7,7 +7,15 @@ import os
 for _name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):  # (as pipeline sets them, before
     os.environ.setdefault(_name, "1")  # NumPy is imported here: the suite's two workers would contend as a sweep's)
 
+import sys  # noqa: E402 - after the BLAS threads are set
 import tempfile  # noqa: E402 - after the BLAS threads are set
+
+# Bytecode caches on for the suite's workers and every process it starts (CLI runs, emulators,
+# servers), even where the environment turns them off (PYTHONDONTWRITEBYTECODE=1, as some CI images
+# and sandboxes set it): else each of them compiles the project's modules, and pytest rewrites the
+# test modules and its plugins' packages, from source again (about 2.5 s of CPU per worker).
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False
 from pathlib import Path  # noqa: E402 - after the BLAS threads are set
 
 # The project's FMUs (plant=fmu_*) are built once per version of their sources into this cache,
@@ -19,6 +27,7 @@ import pytest  # noqa: E402 - after the BLAS threads are set
 from helpers import Runner  # noqa: E402 - after the BLAS threads are set (helpers imports NumPy)
 
 
+@pytest.hookimpl(optionalhook=True)  # (xdist's hook: the suite runs without xdist too, -p no:xdist)
 def pytest_xdist_auto_num_workers(config) -> int:
     """``-n auto``: one worker more than the cores. A part of the suite waits (the live-device sessions
     in real time, the browser, the cluster's servers), and a worker more keeps the cores busy meanwhile."""

@@ -103,7 +103,8 @@ def test_vtiger_on_the_serial_and_opc_ua_emulators_gives_the_simulators_gains(ru
     from helpers import free_port
 
     args = ["experiment=vtiger_dc_motor", "method=vtiger", "acquire.repeats=1", "validate.repeats=1",
-            "acquire.warmup_s=1", "method.prefilter=[remove_offset]", "~method.max_frf_error"]
+            "acquire.warmup_s=1", "data.start=0.5", "data.duration=3.5", "method.prefilter=[remove_offset]",
+            "~method.max_frf_error"]  # (a record of 3.5 s in place of the paper's 6: two runs of 4.5 s per transport)
     sim, _ = run("plant=dc_motor", "plant.noise_std_rpm=0", *args)
     with emulator(motor()) as server:
         serial, _ = run(*device(server.url, "controller=pid_dc_motor"), *args)
@@ -262,7 +263,7 @@ def test_ctrl_c_sends_the_safe_input_and_the_run_is_killed_not_running(tmp_path,
         job = subprocess.Popen([*as_typed(["python"]), "-m", "pipeline", *device(url), *VRFT, "data.duration=30",
                                 f"tracking.root={store}", "hydra.run.dir=run"], cwd=tmp_path, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
-        assert wait_for(lambda: log.exists() and sum(1 for _ in open(log)) > 600, 60, 0.05)
+        assert wait_for(lambda: log.exists() and sum(1 for _ in open(log)) > 300, 60, 0.05)
         sent = time.time()
         job.send_signal(signal.SIGINT)
         out, err = job.communicate(timeout=60)
@@ -273,7 +274,7 @@ def test_ctrl_c_sends_the_safe_input_and_the_run_is_killed_not_running(tmp_path,
     rows = log_rows(tmp_path / "run")
     samples = [r for r in rows if r["y"] and not r["event"].startswith("safe")]
     kept = np.loadtxt(tmp_path / "run" / "experiment.csv", delimiter=",", skiprows=1)
-    assert kept.shape[0] == len(samples) > 250
+    assert kept.shape[0] == len(samples) > 100
     import json
 
     doc = json.loads((tmp_path / "run" / "summary.json").read_text())

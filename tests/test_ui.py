@@ -48,12 +48,29 @@ def test_every_param_of_a_table1_job_filters_without_quoting(run):
 
 def test_short_params_leave_out_targets_nones_tracking_and_defaults():
     values = {"method._target_": "methods.vrft.VRFT", "method.filter": "m1m", "plant.noise_std": "0.01",
-              "plant.seed": "None", "tracking.root": "/x", "seed": "0"}
-    defaults = {**values, "plant.noise_std": "0.0"}
-    out = ui.short_params({"method": "vrft", "plant": "g1", "data": "step"}, values, defaults)
+              "plant.seed": "None", "tracking.root": "/x", "seed": "0", "data.seed": "0"}
+    raw = {**values, "data.seed": "${seed}"}
+    out = ui.short_params({"method": "vrft", "plant": "g1", "data": "step"}, values,
+                          ui.changed_keys(raw, ["plant.noise_std", "tracking.root"]))
     assert out == {"method": "vrft", "plant": "g1", "data": "step", "plant.noise_std": "0.01"}
-    typed = ui.short_params({"method": "vrft"}, values, defaults, typed=("seed", "method"))  # (typed, as the default)
+    typed = ui.short_params({"method": "vrft"}, values, ui.changed_keys(raw, ("seed", "method")))
     assert typed["seed"] == "0" and typed["method.filter"] == "m1m" and "method._target_" not in typed
+    assert typed["data.seed"] == "0"  # (it follows the typed seed by interpolation)
+
+
+def test_params_are_the_values_that_differ_from_what_the_choices_compose_to(run):
+    """changed_keys against an independent composition of the same choices without the typed values."""
+    from helpers import compose
+    from pipeline.config.context import config_values, raw_values
+
+    typed = ["plant=dc_motor", "method=vrft", "controller=pid_dc_motor", "seed=3", "data.duration=2",
+             "plant.noise_std_rpm=0.5", "data.amplitude=10"]
+    cfg, base = compose(typed), compose(["plant=dc_motor", "method=vrft", "controller=pid_dc_motor"])
+    values, defaults = config_values(cfg), config_values(base)
+    differ = {k for k, v in values.items() if defaults.get(k) != v}
+    changed = ui.changed_keys(raw_values(cfg), ["seed", "data.duration", "plant.noise_std_rpm", "data.amplitude"])
+    assert differ <= changed and {"plant.seed", "seed"} <= differ
+    assert all(values[k] == defaults.get(k) for k in changed - differ)  # (a typed default is shown too)
 
 
 def test_rounding_keeps_the_significant_digits():

@@ -131,7 +131,9 @@ def schur_stable(a: np.ndarray) -> bool:
     >>> schur_stable(np.array([1.0, -1.5, 0.56])), schur_stable(np.array([1.0, -1.5, 0.5]))
     (True, False)
     """
-    c = [float(v) for v in np.trim_zeros(np.asarray(a, dtype=float), "b")]
+    c = np.asarray(a, dtype=float).ravel().tolist()
+    while c and c[-1] == 0.0:  # (trailing zero coefficients: a lower degree)
+        c.pop()
     if not all(np.isfinite(c)) or not c or c[0] == 0.0:
         return False
     for m in range(len(c) - 1, 0, -1):

@@ -101,16 +101,22 @@ def _simulate(theta: np.ndarray, n: int, d: int, u: np.ndarray) -> np.ndarray:
     return signal.lfilter(np.concatenate([np.zeros(d), b]), f, u)
 
 
-def _start(u: np.ndarray, y: np.ndarray, n: int, d: int, iterations: int = 8) -> np.ndarray:
-    """Steiglitz–McBride: ARX least squares on data filtered by 1/F of the previous fit."""
+def _start(u: np.ndarray, y: np.ndarray, n: int, d: int, iterations: int = 8,
+           theta: np.ndarray | None = None) -> np.ndarray:
+    """Steiglitz–McBride: ARX least squares on data filtered by 1/F of the previous fit (from
+    ``theta``, an earlier call's result on the same data: its iterations continue exactly)."""
     ud = np.concatenate([np.zeros(d), u[: u.size - d]])
-    f = np.array([1.0])
-    rows = np.arange(n, u.size)
-    theta = np.zeros(2 * n)
+    f = np.array([1.0]) if theta is None else np.concatenate([[1.0], theta[n:]])
+    theta = np.zeros(2 * n) if theta is None else theta.copy()
+    m = u.size - n
+    phi = np.empty((m, 2 * n))
     for _ in range(iterations):
-        uf, yf = signal.lfilter([1.0], f, ud), signal.lfilter([1.0], f, y)
-        phi = np.column_stack([uf[rows - i] for i in range(n)] + [-yf[rows - i] for i in range(1, n + 1)])
-        theta = _least_squares(phi, yf[rows])
+        # (1/F = 1 in the first iteration; u and y through one filter call)
+        uf, yf = (ud, y) if f.size == 1 else signal.lfilter([1.0], f, np.vstack([ud, y]))
+        for i in range(n):
+            phi[:, i] = uf[n - i: n - i + m]
+            phi[:, n + i] = -yf[n - i - 1: n - i - 1 + m]
+        theta = _least_squares(phi, yf[n:])
         f = np.concatenate([[1.0], theta[n:]])
         if not schur_stable(f):  # reflect unstable poles inside before filtering
             roots = np.roots(f)
@@ -186,11 +192,15 @@ def fit_oe(u: np.ndarray, y: np.ndarray, ts: float, key: str = "data") -> OEMode
     fits: dict[tuple[int, int], np.ndarray] = {}
     quick: dict[int, float] = {}
 
+    started: dict[tuple[int, int], tuple[int, np.ndarray]] = {}  # (the scan's estimates, continued by score)
+
     def held_out(n: int, d: int, iterations: int) -> tuple[float, np.ndarray | None]:
+        done, th = started.get((n, d), (0, None))
         try:  # (candidates are scored on the Steiglitz-McBride estimate; the chosen one is refined)
-            th = _start(u[:cut], y[:cut], n, d, iterations)
+            th = _start(u[:cut], y[:cut], n, d, iterations - done, th)
         except (np.linalg.LinAlgError, ValueError):
             return np.inf, None
+        started[(n, d)] = (iterations, th)
         if not schur_stable(np.concatenate([[1.0], th[n:]])):
             return np.inf, None  # an unstable model of a stable experiment's plant
         e = y[cut:] - _simulate(th, n, d, u)[cut:]

@@ -10,7 +10,6 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +18,8 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 from pipeline.config.environment import sweep_keys
 from pipeline.config.schema import TrackingSettings, lenient_failing, tracking_settings
 
-__all__ = ["JobContext", "LaunchSpec", "compose_config", "config_dir", "config_values", "default_values", "flatten",
-           "job_context", "launch_spec", "pin_sweep_dir", "sweep_axes"]
+__all__ = ["JobContext", "LaunchSpec", "compose_config", "config_dir", "config_values", "flatten", "job_context",
+           "launch_spec", "pin_sweep_dir", "raw_values", "sweep_axes"]
 
 log = logging.getLogger("pipeline")
 
@@ -128,28 +127,17 @@ def flatten(cfg: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
     return out
 
 
+def raw_values(cfg: DictConfig) -> dict[str, str]:
+    """The job's config flattened as composed, interpolations unresolved (``${seed}``)."""
+    return flatten(OmegaConf.to_container(cfg, resolve=False))
+
+
 def config_values(cfg: DictConfig) -> dict[str, str]:
     """The job's config flattened (unresolved where an interpolation is broken: that is the run's error)."""
     try:
         return flatten(OmegaConf.to_container(cfg, resolve=True))
     except Exception:  # noqa: BLE001 - any resolver error; the unresolved values are still what was typed
         return flatten(OmegaConf.to_container(cfg, resolve=False))
-
-
-def default_values(choices: Mapping[str, Any]) -> dict[str, str] | None:
-    """The flattened config that these group choices compose to without any value override (None:
-    it cannot be composed), composed once per process and set of choices (a seed sweep composes once)."""
-    chosen = ((k, str(v)) for k, v in choices.items() if v is not None and not k.startswith("hydra"))
-    return _defaults(tuple(sorted(chosen)))
-
-
-@lru_cache(maxsize=64)
-def _defaults(choices: tuple[tuple[str, str], ...]) -> dict[str, str] | None:
-    try:
-        return config_values(compose_config([f"{k}={v}" for k, v in choices]))
-    except Exception as err:  # noqa: BLE001 - the params are then the whole config
-        log.debug("defaults of %s not composed: %s", choices, err)
-        return None
 
 
 def sweep_axes(config: DictConfig) -> dict[str, list[str]]:

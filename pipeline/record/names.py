@@ -7,6 +7,7 @@ from __future__ import annotations
 import getpass
 import math
 import os
+import re
 import subprocess
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -74,17 +75,49 @@ def sweep_name(axes: Mapping[str, list[str]], size: int, preset: str | None = No
     return f"{head}: {keys}, {size} job{'s' if size != 1 else ''}"[:250]
 
 
-def short_params(choices: Mapping[str, Any], values: Mapping[str, str], defaults: Mapping[str, str] | None,
-                 typed: tuple[str, ...] = ()) -> dict:
+#: A node interpolation in a config value: ``${seed}``, ``${.x}``, ``${..data.duration}``.
+_INTERPOLATION = re.compile(r"\$\{(\.*)([A-Za-z_][\w.]*)\}")
+
+
+def changed_keys(raw: Mapping[str, str], typed: Sequence[str]) -> set[str]:
+    """The keys of the flattened, unresolved config ``raw`` whose values differ from what the job's
+    group choices compose to: the ``typed`` keys (and the keys under them), and every key whose
+    value interpolates a changed one (``plant.seed: ${seed}`` of ``seed=3``), transitively.
+
+    >>> sorted(changed_keys({"seed": "3", "plant.seed": "${seed}", "data.seed": "${seed}", "plant.a": "1"}, ["seed"]))
+    ['data.seed', 'plant.seed', 'seed']
+    """
+    changed = {k for k in raw if any(k == t or k.startswith(t + ".") for t in typed)}
+    refs = {}
+    for key, value in raw.items():
+        parent = key.split(".")[:-1]
+        targets = []
+        for dots, path in _INTERPOLATION.findall(str(value)):
+            base = parent[: len(parent) - max(0, len(dots) - 1)] if dots else []
+            targets.append(".".join([*base, path]))
+        if targets:
+            refs[key] = targets
+    grown = True
+    while grown:
+        grown = False
+        for key, targets in refs.items():
+            if key not in changed and any(t in changed or any(c.startswith(t + ".") or t.startswith(c + ".")
+                                                                for c in changed) for t in targets):
+                changed.add(key)
+                grown = True
+    return changed
+
+
+def short_params(choices: Mapping[str, Any], values: Mapping[str, str], changed: set[str]) -> dict:
     """The choices as short params, then each flattened config value that differs from the composed
-    defaults of these choices (all of them when the defaults are unknown) or that was typed (a key
-    in ``typed`` or under one), without ``_target_`` paths, ``None`` values or tracking settings."""
+    defaults of these choices (``changed``: :func:`changed_keys`), without ``_target_`` paths,
+    ``None`` values or tracking settings."""
     out = {param_name(k): str(choices[k]) for k in CHOICE_PARAMS if choices.get(k) not in (None, "")}
     for key, value in values.items():
         if (key.endswith("_target_") or value in ("None", "null") or key.startswith(("tracking.", "hydra."))
                 or param_name(key) in out):
             continue
-        if defaults is None or defaults.get(key) != value or any(key == t or key.startswith(t + ".") for t in typed):
+        if key in changed:
             out[param_name(key)] = value
     return out
 

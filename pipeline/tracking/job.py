@@ -62,16 +62,15 @@ def log_job(tracker: Tracker, doc: Mapping[str, Any], job: JobState, files: list
     """Metrics, step metrics, status, dataset and artifacts of one job in its MLflow run."""
     result = job.result
     criterion = names.criterion_name(result.criterion) if result is not None else None
-    tracker.log_metrics(names.comparable_metrics(doc["metrics"] or {}, doc["params"] or {}, criterion,
-                                                 result.cost if result is not None and not error else None))
     for key, values in (result.series if result is not None else {}).items():  # online methods: SSE, gains
         for i, v in enumerate(values):
             tracker.step_metric(key, v, i)
-    tracker.flush()
-    tracker.set_tags({"status": doc["status"], **({"error": error} if error else {}),
-                      **({"verdict": doc["verdict"]} if doc.get("verdict") else {}),
-                      **({"criterion": result.criterion or criterion} if result is not None else {}),
-                      "mlflow.note.content": names.job_description(doc)})
+    tracker.log_final(names.comparable_metrics(doc["metrics"] or {}, doc["params"] or {}, criterion,
+                                               result.cost if result is not None and not error else None),
+                      {"status": doc["status"], **({"error": error} if error else {}),
+                       **({"verdict": doc["verdict"]} if doc.get("verdict") else {}),
+                       **({"criterion": result.criterion or criterion} if result is not None else {}),
+                       "mlflow.note.content": names.job_description(doc)})
     experiment = next((p for p in files if p.name == "experiment.csv"), None)
     if experiment is not None and job.raw is not None:
         try:  # (the dataset is a convenience of the UI: without it the run is still whole)

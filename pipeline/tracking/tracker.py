@@ -36,6 +36,7 @@ class Tracker:
         run = _retry(lambda: self.client.create_run(experiment_id, run_name=run_name,
                                                     tags={k: str(v) for k, v in tags.items()}))
         self.run_id: str = run.info.run_id
+        self._artifact_uri: str = run.info.artifact_uri
         self._tag = RunTag
         self._pending_steps: list[tuple[str, float, int]] = []
         self._last_flush = time.perf_counter()
@@ -47,14 +48,6 @@ class Tracker:
         items = [Param(k[:250], str(v)) for k, v in params.items()]
         for chunk in _chunks(items, 100):
             _retry(lambda chunk=chunk: self.client.log_batch(self.run_id, params=chunk))
-
-    def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
-        from mlflow.entities import Metric
-
-        now = int(time.time() * 1000)
-        items = [Metric(k, float(v), now, step) for k, v in metrics.items() if v is not None]
-        for chunk in _chunks(items, 1000):
-            _retry(lambda chunk=chunk: self.client.log_batch(self.run_id, metrics=chunk))
 
     def step_metric(self, key: str, value: float, step: int) -> None:
         """Queue a step metric (e.g. best cost per iteration); flushed every few seconds."""
@@ -92,9 +85,20 @@ class Tracker:
                                                                                             "tuning")])]),
                also=("unique constraint failed: datasets",))
 
-    def set_tags(self, tags: Mapping[str, Any]) -> None:
-        items = [self._tag(k, str(v)[:5000]) for k, v in tags.items()]
-        _retry(lambda: self.client.log_batch(self.run_id, tags=items))
+    def log_final(self, metrics: Mapping[str, float], tags: Mapping[str, Any]) -> None:
+        """The job's metrics, its queued step metrics and its closing tags in one batch (one
+        transaction of the store; more only beyond MLflow's 1000 entities per batch)."""
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        items = [Metric(k, float(v), now, 0) for k, v in metrics.items() if v is not None]
+        items += [Metric(k, v, now, step) for k, v, step in self._pending_steps]
+        self._pending_steps = []
+        labels = [self._tag(k, str(v)[:5000]) for k, v in tags.items()]
+        room = 1000 - len(labels)
+        _retry(lambda: self.client.log_batch(self.run_id, metrics=items[:room], tags=labels))
+        for chunk in _chunks(items[room:], 1000):
+            _retry(lambda chunk=chunk: self.client.log_batch(self.run_id, metrics=chunk))
 
     def log_artifacts(self, paths: Iterable[Path], folder: Path) -> None:
         """The run folder's files as the run's artifacts, stored once.
@@ -119,7 +123,7 @@ class Tracker:
 
     def _local_artifact_root(self) -> Path | None:
         """The run's artifact folder when the store is on this file system (None for a server)."""
-        return local_path(self.client.get_run(self.run_id).info.artifact_uri)
+        return local_path(self._artifact_uri)
 
     def finish(self, ok: bool, status: str | None = None) -> None:
         self.flush()
