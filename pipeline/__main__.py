@@ -92,6 +92,10 @@ def run() -> None:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, terminate)
+    # SIGINT always stops a run (the safe input on a device, the run KILLED), also where it was
+    # started with SIGINT ignored: a non-interactive shell starts `cmd &` so, and Python then keeps
+    # ignoring it, so `kill -INT` of a device session from a script would go unheard.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     full = "HYDRA_FULL_ERROR" in os.environ  # (the user's: Hydra's own tracebacks)
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")  # (Hydra raises its errors here, where they become one line)
     try:

@@ -253,7 +253,8 @@ def test_a_dry_run_prints_the_plan_and_touches_nothing(run, capsys):
 
 @pytest.mark.cli
 def test_ctrl_c_sends_the_safe_input_and_the_run_is_killed_not_running(tmp_path, store):
-    """The emulator and the pipeline as a user starts them; SIGINT during the experiment."""
+    """The emulator and the pipeline as a user starts them; SIGINT during the experiment. The job
+    starts with SIGINT ignored, as a script's background job (``cmd &``) does: it still stops."""
     from mlflow.tracking import MlflowClient
 
     from helpers import store_uri
@@ -262,7 +263,8 @@ def test_ctrl_c_sends_the_safe_input_and_the_run_is_killed_not_running(tmp_path,
     with emulator_process(log=log) as url:
         job = subprocess.Popen([*as_typed(["python"]), "-m", "pipeline", *device(url), *VRFT, "data.duration=30",
                                 f"tracking.root={store}", "hydra.run.dir=run"], cwd=tmp_path, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+                               stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
         assert wait_for(lambda: log.exists() and sum(1 for _ in open(log)) > 300, 60, 0.05)
         sent = time.time()
         job.send_signal(signal.SIGINT)
