@@ -347,3 +347,19 @@ def test_vtiger_finds_the_step_in_a_square_wave_record_and_names_a_short_one(run
     bad, _ = run("method=vtiger", "data=square", "data.period=4", "data.duration=40", "optimiser.iters=5",
                  expect_fail=True)
     assert "the step segment V-Tiger used is 2 s long, where r changes again" in bad["error"]
+
+
+def test_steiglitz_mcbride_continued_equals_its_iterations_from_scratch_and_the_fit_recovers_the_plant():
+    """The model search continues the delay scan's estimates (3 iterations, then 5 more): bit for bit
+    the 8 iterations from scratch; and the OE fit of noisy PRBS data recovers G = 0.2 q^-3 / (1 - 0.8 q^-1)."""
+    from methods.predict.parametric import _start, fit_oe
+
+    rng = np.random.default_rng(4)
+    u = np.repeat(rng.choice([-1.0, 1.0], 400), 10)
+    g = DiscreteTF(np.array([0.0, 0.0, 0.0, 0.2]), np.array([1.0, -0.8]), 0.01)
+    y = g.filter(u) + 0.01 * rng.standard_normal(u.size)
+    for n, d in ((1, 3), (2, 3), (3, 1)):
+        np.testing.assert_array_equal(_start(u, y, n, d, 5, _start(u, y, n, d, 3)), _start(u, y, n, d, 8))
+    model = fit_oe(u, y, 0.01)
+    assert (model.order, model.delay) == (1, 3)
+    np.testing.assert_allclose([model.b[0], model.f[1]], [0.2, -0.8], atol=5e-3)

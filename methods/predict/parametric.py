@@ -196,6 +196,8 @@ def fit_oe(u: np.ndarray, y: np.ndarray, ts: float, key: str = "data") -> OEMode
 
     def held_out(n: int, d: int, iterations: int) -> tuple[float, np.ndarray | None]:
         done, th = started.get((n, d), (0, None))
+        if done > iterations:  # (an estimate further along than asked for: start afresh)
+            done, th = 0, None
         try:  # (candidates are scored on the Steiglitz-McBride estimate; the chosen one is refined)
             th = _start(u[:cut], y[:cut], n, d, iterations - done, th)
         except (np.linalg.LinAlgError, ValueError):
