@@ -37,20 +37,29 @@ def remove_offset(exp: Experiment, samples: int = 1) -> Experiment:
     return exp.with_(r=exp.r - ops["r"], u=exp.u - ops["u"], y=exp.y - ops["y"], y_iv=y_iv, y_true=y_true, meta=meta)
 
 
-def lowpass(exp: Experiment, cutoff_hz: float, order: int = 2) -> Experiment:
-    """Filter r, u, y (and y_iv) with one causal Butterworth low-pass filter."""
-    nyq = 0.5 / exp.ts
+def _nyquist(cutoff_hz: float, ts: float) -> float:
+    """The Nyquist frequency of ``ts``, with ``cutoff_hz`` checked to lie below it."""
+    nyq = 0.5 / ts
     if not 0 < cutoff_hz < nyq:
         raise ConfigError("cutoff_hz", f"must lie in (0, {nyq:g}) Hz, got {cutoff_hz}")
+    return nyq
+
+
+def lowpass(exp: Experiment, cutoff_hz: float, order: int = 2) -> Experiment:
+    """Filter r, u, y (and y_iv) with one causal Butterworth low-pass filter."""
+    nyq = _nyquist(cutoff_hz, exp.ts)
     b, a = signal.butter(int(order), cutoff_hz / nyq)
     f = lambda x: None if x is None else signal.lfilter(b, a, x)
     return exp.with_(r=f(exp.r), u=f(exp.u), y=f(exp.y), y_iv=f(exp.y_iv), y_true=f(exp.y_true))
 
 
+NOT_REPEATED = "average_repeats needs a repeated experiment (acquire.repeats > 1)"
+
+
 def average_repeats(exp: Experiment) -> Experiment:
     """Time-synchronous average of the repeated runs (the noise falls as 1/√R)."""
     if exp.u_runs is None or exp.y_runs is None:
-        raise ConfigError("", "average_repeats needs a repeated experiment (acquire.repeats > 1)")
+        raise ConfigError("", NOT_REPEATED)
     meta = dict(exp.meta, averaged_runs=int(exp.y_runs.shape[0]))
     u, y = exp.average()
     return exp.with_(u=u, y=y, meta=meta)
@@ -82,13 +91,13 @@ def check_steps(steps: Sequence[Any] | None, repeats: int, ts: float) -> None:
     ``average_repeats`` of one run, a ``lowpass`` cutoff at or above the Nyquist frequency (on a
     live device the experiment is not run for nothing)."""
     for key, name, options in _parsed(steps):
-        if name == "average_repeats" and repeats <= 1:
-            raise ConfigError(key, "average_repeats needs a repeated experiment (acquire.repeats > 1)")
-        if name == "lowpass" and "cutoff_hz" in options:
-            nyq = 0.5 / ts
-            cutoff = options["cutoff_hz"]
-            if isinstance(cutoff, (int, float)) and not 0 < cutoff < nyq:
-                raise ConfigError(f"{key}.cutoff_hz", f"must lie in (0, {nyq:g}) Hz, got {cutoff}")
+        try:  # (the steps' own checks, on what is known before the data)
+            if name == "average_repeats" and repeats <= 1:
+                raise ConfigError("", NOT_REPEATED)
+            if name == "lowpass" and isinstance(options.get("cutoff_hz"), (int, float)):
+                _nyquist(options["cutoff_hz"], ts)
+        except ConfigError as err:
+            raise err.within(key) from None
 
 
 def prefilter(exp: Experiment, steps: Sequence[Any] | None) -> Experiment:

@@ -29,14 +29,16 @@ def compose_plant(overrides: list[str]) -> Plant:
         cfg = compose_config(overrides)
     except Exception as err:  # noqa: BLE001 - Hydra's override and composition errors: one line
         raise ConfigError("", hydra_error(err, overrides)) from None
+    def refused(name: str) -> ConfigError:
+        return ConfigError("plant", f"{name} is not a simulated plant to emulate (plant=dc_motor, usm, g1, "
+                                    "fmu_dc_motor, ...)")
+
     target = str(cfg.plant.get("_target_", "")) if cfg.get("plant") is not None else ""
     if target.startswith(("plants.device.", "pipeline.data.")):  # (refused before it is built: no device is opened)
-        raise ConfigError("plant", f"{target.rpartition('.')[2]} is not a simulated plant to emulate (plant=dc_motor, "
-                                   "usm, g1, fmu_dc_motor, ...)")
+        raise refused(target.rpartition(".")[2])
     plant = instantiate_group(cfg, "plant")
     if not isinstance(plant, Plant) or not plant.simulated:
-        raise ConfigError("plant", f"{type(plant).__name__} is not a simulated plant to emulate (plant=dc_motor, usm, "
-                                   "g1, fmu_dc_motor, ...)")
+        raise refused(type(plant).__name__)
     return plant
 
 

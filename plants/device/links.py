@@ -126,6 +126,7 @@ class OPCUALink(Link):
     def open(self) -> tuple[str, float]:
         import logging
 
+        from asyncua import ua
         from asyncua.sync import Client
 
         logging.getLogger("asyncua").setLevel(logging.ERROR)  # (its notices on session timeouts are not the user's)
@@ -136,6 +137,7 @@ class OPCUALink(Link):
             why = " ".join(str(err).split())[:160] or type(err).__name__
             raise ConfigError("plant.url", f"cannot connect to {self.url}: {why}") from None
         self._client = client
+        self._double = lambda v: ua.DataValue(ua.Variant(float(v), ua.VariantType.Double))
         try:
             self._u, self._y = client.get_node(self.input_node), client.get_node(self.output_node)
             name = str(self._y.read_browse_name().Name)
@@ -172,10 +174,7 @@ class OPCUALink(Link):
         return True
 
     def apply(self, u: float) -> float:
-        from asyncua import ua
-
-        self._call("a write of " + self.input_node,
-                   lambda: self._u.write_value(ua.DataValue(ua.Variant(float(u), ua.VariantType.Double))))
+        self._call("a write of " + self.input_node, lambda: self._u.write_value(self._double(u)))
         if self._applied is None:
             return float(u)
         return float(self._call("a read of " + str(self.applied_node), self._applied.read_value))

@@ -101,7 +101,6 @@ class DevicePlant(Plant):
         self.reset_by = checks.choice(reset, "reset", ("command", "rest"))
         self.rest_s = checks.nonnegative(rest_s, "rest_s", unit="seconds")
         self.baudrate = checks.whole(baudrate, "baudrate", 1)
-        self.input_node, self.output_node = input_node, output_node
         self._link_args: tuple[Any, ...] = (input_node or "", output_node or "", applied_node)
         if self.transport == "opcua":
             OPCUALink(self.url, self.watchdog_s, *self._link_args)  # (checks the node keys now)

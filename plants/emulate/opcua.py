@@ -56,6 +56,10 @@ class OPCUAServer(Emulation):
         from asyncua.common.callback import CallbackType
 
         logging.getLogger("asyncua").setLevel(logging.ERROR)  # (an open endpoint on loopback: no security notices)
+
+        def double(v: float) -> Any:
+            return ua.DataValue(ua.Variant(float(v), ua.VariantType.Double))
+
         server = Server()
         await server.init()
         server.set_endpoint(self.url)
@@ -71,8 +75,7 @@ class OPCUAServer(Emulation):
         async def reset(parent: Any) -> list[Any]:
             self._note("RESET", "", None)
             self.plant.reset(self._next_seed())
-            await server.write_attribute_value(y.nodeid, ua.DataValue(ua.Variant(float(self.plant.output()),
-                                                                                 ua.VariantType.Double)))
+            await server.write_attribute_value(y.nodeid, double(self.plant.output()))
             return []
 
         await obj.add_method(ua.NodeId("reset", idx), "reset", reset, [], [])
@@ -87,10 +90,8 @@ class OPCUAServer(Emulation):
                     await asyncio.sleep(3600)  # (a device that stopped answering)
                 done = self.plant.apply(value)  # (lock step: one sample on)
                 self._inputs += 1
-                await server.write_attribute_value(applied.nodeid, ua.DataValue(ua.Variant(float(done),
-                                                                                           ua.VariantType.Double)))
-                await server.write_attribute_value(y.nodeid, ua.DataValue(ua.Variant(float(self.plant.output()),
-                                                                                     ua.VariantType.Double)))
+                await server.write_attribute_value(applied.nodeid, double(done))
+                await server.write_attribute_value(y.nodeid, double(self.plant.output()))
                 delay = self._delay()
                 if delay > 0:
                     await asyncio.sleep(delay)
