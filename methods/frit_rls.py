@@ -23,8 +23,8 @@ dead-zone-aware regressor for a loop without compensator.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -55,6 +55,8 @@ class RLS:
         self.theta = [float(v) for v in theta0]
         self.p = [[float(gamma) if i == j else 0.0 for j in range(n)] for i in range(n)]
         self.lam = float(lam)
+        if n == 3:  # (the PID's three gains: this runs every sample)
+            self.update = self._unrolled3()  # type: ignore[method-assign]
 
     def update(self, xi, d: float) -> list[float]:
         """One step of eqs (5)–(7) with regressor ξ(k) and target d(k); returns θ̂(k)."""
@@ -85,6 +87,36 @@ class RLS:
         return th
 
 
+    def _unrolled3(self) -> Callable[[Sequence[float], float], list[float]]:
+        """:meth:`update` for three parameters, its loops written out: three times as fast, the same
+        floating-point operations in the same order (so the same numbers, to the bit)."""
+        p, th, lam = self.p, self.theta, self.lam
+        r0, r1, r2 = p
+
+        def update(xi: Sequence[float], d: float) -> list[float]:
+            x0, x1, x2 = xi
+            q0 = 0.0 + r0[0] * x0 + r0[1] * x1 + r0[2] * x2  # P(k−1)ξ(k)
+            q1 = 0.0 + r1[0] * x0 + r1[1] * x1 + r1[2] * x2
+            q2 = 0.0 + r2[0] * x0 + r2[1] * x1 + r2[2] * x2
+            inv, inv_lam = 1.0 / (lam + x0 * q0 + x1 * q1 + x2 * q2), 1.0 / lam
+            err = d - x0 * th[0] - x1 * th[1] - x2 * th[2]  # d(k) − ξᵀθ̂(k−1)
+            h = q0 * inv  # (5), row by row; (6) on one triangle, mirrored
+            r0[0] = (r0[0] - h * q0) * inv_lam
+            r0[1] = r1[0] = (r0[1] - h * q1) * inv_lam
+            r0[2] = r2[0] = (r0[2] - h * q2) * inv_lam
+            th[0] += h * err  # (7)
+            h = q1 * inv
+            r1[1] = (r1[1] - h * q1) * inv_lam
+            r1[2] = r2[1] = (r1[2] - h * q2) * inv_lam
+            th[1] += h * err
+            h = q2 * inv
+            r2[2] = (r2[2] - h * q2) * inv_lam
+            th[2] += h * err
+            return th
+
+        return update
+
+
 def weighted_least_squares(xi: np.ndarray, d: np.ndarray, theta0: np.ndarray, gamma: float, lam: float) -> np.ndarray:
     """The batch solution RLS recurses to: min Σ λ^{k−i}(d(i) − ξ(i)ᵀθ)² + λ^k (θ − θ₀)ᵀ(γI)⁻¹(θ − θ₀)."""
     k = d.size
@@ -110,6 +142,7 @@ class OnlineTuner:
     regressor_a: float | None = None
     feedback_gain: float | None = None
     frozen: bool = False
+    step: Callable[[float, float], float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.reset()
@@ -129,9 +162,9 @@ class OnlineTuner:
         self._e_steps = [f.step for f in self._e_f]
         self.rls = RLS(self.theta0, self.gamma, self.lam)
         self.theta = [float(v) for v in self.theta0]
-        self._theta_hat_prev = list(self.theta)
         self._comp = DeadZoneCompensator(self.compensator_a) if self.compensator_a else None
         self.history: list[list[float]] = []
+        self.step = self._stepper()  # one sample: the gains updated from y(k) and past inputs, then u(k)
 
     def kernel_spec(self) -> dict[str, Any] | None:
         """The tuner's filters and settings for the compiled online loop
@@ -152,47 +185,53 @@ class OnlineTuner:
                 "feedback_gain": float(self.feedback_gain or 0.0), "two_dof": bool(self.two_dof),
                 "frozen": bool(self.frozen)}
 
-    def step(self, r: float, y: float) -> float:
-        """One sample: update the gains from y(k) and the past inputs, then return u(k)."""
-        theta = self.theta
+    def _stepper(self) -> Callable[[float, float], float]:
+        """:meth:`step` as a closure over the state :meth:`reset` made (it runs every sample: locals,
+        not attributes), with the compiled kernel's floating-point operations in their order."""
+        theta, frozen, nonnegative = self.theta, self.frozen, self.nonnegative
         n = len(theta)
-        frozen = self.frozen
-        if not frozen:
-            # (8) uses θ̂(k−1): the estimate before this sample's update
-            a, prev, nonnegative = self.alpha, self._theta_hat_prev, self.nonnegative
-            for i in range(n):
-                v = (1 - a) * theta[i] + a * prev[i]
-                theta[i] = v if (v > 0.0 or not nonnegative) else 0.0
-        feedback_gain = self.feedback_gain
-        m_u = self._m_u
-        if not frozen:  # (frozen gains need no regressor)
+        a = self.alpha
+        th, update = self.rls.theta, self.rls.update  # θ̂, updated in place
+        xi_steps, e_steps = self._xi_steps, self._e_steps
+        one_minus_m = self._one_minus_m.step
+        mu_z, m_u = self._m_u.z, self._m_u.step
+        m_r = self._m_r
+        feedback_gain, regressor_a, comp = self.feedback_gain, self.regressor_a, self._comp
+        keep = self.history.append
+
+        def step(r: float, y: float) -> float:
+            if not frozen:
+                # (8) uses θ̂(k−1): the RLS estimate before this sample's update
+                for i in range(n):
+                    v = (1 - a) * theta[i] + a * th[i]
+                    theta[i] = v if (v > 0.0 or not nonnegative) else 0.0
+                if feedback_gain is not None:
+                    xi = [f(y) for f in xi_steps]  # (9): ξ = ψ(z) y
+                else:
+                    w = one_minus_m(y)
+                    xi = [f(w) for f in xi_steps]  # (2): ξ = φ(z)(1 − M) y
+                d = mu_z[0] if mu_z else 0.0  # (3): M is strictly proper, d(k) needs u up to k−1 only
+                update(xi, d)  # (5)–(7): θ̂ and P in place
             if feedback_gain is not None:
-                xi = [f(y) for f in self._xi_steps]  # (9): ξ = ψ(z) y
+                y_d = m_r.output  # M r(k), strictly proper
+                m_r.step(r)
+                ff = 0.0
+                for i in range(n):
+                    ff += theta[i] * e_steps[i](r)  # C_ff(θ) r = θᵀψ(z) r
+                u_c = ff + feedback_gain * (y_d - y)  # + C_fb (M r − y)
             else:
-                w = self._one_minus_m.step(y)
-                xi = [f(w) for f in self._xi_steps]  # (2): ξ = φ(z)(1 − M) y
-            d = m_u.z[0] if m_u.z else 0.0  # (3): M is strictly proper, d(k) needs u up to k−1 only
-            self._theta_hat_prev = self.rls.update(xi, d).copy()  # (5)–(7)
-        e_steps = self._e_steps
-        if feedback_gain is not None:
-            y_d = self._m_r.output  # M r(k), strictly proper
-            self._m_r.step(r)
-            ff = 0.0
-            for i in range(n):
-                ff += theta[i] * e_steps[i](r)  # C_ff(θ) r = θᵀψ(z) r
-            u_c = ff + feedback_gain * (y_d - y)  # + C_fb (M r − y)
-        else:
-            e = r - y
-            u_c = 0.0
-            for i in range(n):
-                u_c += theta[i] * e_steps[i](e)  # u = θᵀφ(z) e
-        u_reg = u_c
-        if self.regressor_a:
-            u_reg = float(np.sign(u_c) * max(abs(u_c) - self.regressor_a, 0.0))
-        m_u.step(u_reg)
-        self.history.append(theta.copy())
-        comp = self._comp
-        return comp(u_c) if comp else u_c
+                e = r - y
+                u_c = 0.0
+                for i in range(n):
+                    u_c += theta[i] * e_steps[i](e)  # u = θᵀφ(z) e
+            u_reg = u_c
+            if regressor_a:
+                u_reg = float(np.sign(u_c) * max(abs(u_c) - regressor_a, 0.0))
+            m_u(u_reg)
+            keep(theta.copy())
+            return comp(u_c) if comp else u_c
+
+        return step
 
 
 def period_sse(t: np.ndarray, y: np.ndarray, y_target: np.ndarray, period_s: float) -> np.ndarray:

@@ -185,14 +185,13 @@ def _delayed(ss, d: int):
 
 
 def simulate_ss(ss, u: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
-    """Output of x(k+1) = A x + B u, y = C x from rest (vectorised through scipy's dlsim)."""
-    from scipy import signal
+    """Output of x(k+1) = A x + B u, y = C x from x0 (default: rest), by blocks (:mod:`methods.core.statespace`)."""
+    from methods.core.statespace import simulate
 
     a, b, c = ss
     if u.size == 0:
         return np.zeros(0)
-    _, y, _ = signal.dlsim((a, b[:, None], c[None, :], np.zeros((1, 1)), 1.0), u[:, None], x0=x0)
-    return y[:, 0]
+    return simulate(a, b[:, None], c[None, :], np.zeros((1, 1)), u[:, None], x0=x0)[:, 0]
 
 
 def _quantum(value, key: str) -> float | None:

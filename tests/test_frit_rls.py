@@ -31,6 +31,20 @@ def test_rls_equals_batch_weighted_least_squares():
     np.testing.assert_allclose(rls.theta, weighted_least_squares(xi, d, theta0, gamma, lam), atol=1e-8)
 
 
+def test_the_unrolled_three_gain_update_is_the_general_one_to_the_bit():
+    """The PID's RLS step (its loops written out) gives the general update's θ̂ and P exactly, with
+    λ < 1 over a long run where any change in the order of the operations would show."""
+    rng = np.random.default_rng(3)
+    xi, d = rng.normal(size=(3000, 3)), rng.normal(size=3000)
+    fast, general = RLS(np.array([0.3, 0.1, -0.2]), 50.0, 0.99), RLS(np.array([0.3, 0.1, -0.2]), 50.0, 0.99)
+    assert "update" in vars(fast)  # (the written-out step is the one bound; RLS.update below the general one)
+    for k in range(3000):
+        fast.update(xi[k].tolist(), float(d[k]))
+        RLS.update(general, xi[k].tolist(), float(d[k]))
+    assert fast.theta == general.theta and fast.p == general.p
+    assert fast.p[0][2] == fast.p[2][0]  # (P mirrored: symmetric in floating point)
+
+
 def test_forgetting_factor_tracks_a_parameter_jump():
     rng = np.random.default_rng(1)
     xi = rng.normal(size=(2000, 2))

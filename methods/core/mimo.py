@@ -29,6 +29,7 @@ from methods.core import checks
 from methods.core.controllers import LinearController, gains_vector, pid
 from methods.core.controllers import basis as basis_controller
 from methods.core.errors import ConfigError, DataError
+from methods.core.statespace import simulate
 from methods.core.transfer import DiscreteTF, tf_from_config
 
 Grid = tuple[tuple[DiscreteTF | None, ...], ...]
@@ -117,8 +118,7 @@ class TransferMatrix:
             raise ConfigError(key, "M^-1 is unstable: M has transmission zeros on or outside the unit circle")
         if not ai.size:
             return np.asarray(y, dtype=float) @ di.T
-        _, w, _ = signal.dlsim((ai, b @ di, -di @ c, di, 1.0), np.asarray(y, dtype=float))
-        return w
+        return simulate(ai, b @ di, -di @ c, di, np.asarray(y, dtype=float))
 
 
 def _element(spec: Any, ts: float, key: str, discretisation: str) -> DiscreteTF | None:

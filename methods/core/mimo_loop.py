@@ -15,10 +15,10 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy import signal
 
 from methods.core.analysis import crossover_margins
 from methods.core.mimo import TransferMatrix
+from methods.core.statespace import simulate
 from methods.core.step import step_figures
 
 
@@ -52,8 +52,7 @@ def simulate_loop(g: TransferMatrix, c: TransferMatrix, r: np.ndarray,
     r = np.asarray(r, dtype=float)
     v = r if noise is None else r - noise  # (the controller sees y + n: e = r − y − n)
     n_out = g.shape[0]
-    with np.errstate(over="ignore", invalid="ignore"):
-        _, out, _ = signal.dlsim((a, b, cc, d, 1.0), v)
+    out = simulate(a, b, cc, d, v)
     y, u = out[:, :n_out], out[:, n_out:]
     return (y if noise is None else y + noise), u
 
@@ -66,8 +65,7 @@ def step_matrix(g: TransferMatrix, c: TransferMatrix, n: int) -> np.ndarray:
     for j in range(n_out):
         step = np.zeros((n, n_out))
         step[:, j] = 1.0
-        _, y, _ = signal.dlsim((a, b, cc[:n_out], d[:n_out], 1.0), step)
-        out[:, :, j] = y
+        out[:, :, j] = simulate(a, b, cc[:n_out], d[:n_out], step)
     return out
 
 

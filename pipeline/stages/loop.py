@@ -90,7 +90,7 @@ def _linear_loop(plant, controller: DiscreteTF, r: np.ndarray, noise: np.ndarray
     x⁺ = A x + B u; outputs y = C x + n and u. Simulated in state space (not through closed-loop
     polynomials, whose coefficients lose the integrator's exact y → r on clustered poles).
     """
-    from scipy import signal as sig
+    from methods.core.statespace import simulate
 
     a, b, c = plant.ss
     ac, bc, cc, dc = (np.atleast_2d(np.asarray(m, dtype=float)) for m in realise(controller.num_z, controller.den_z))
@@ -111,9 +111,7 @@ def _linear_loop(plant, controller: DiscreteTF, r: np.ndarray, noise: np.ndarray
     if m:
         out_c[1, n:] = cc[0]
     out_d = np.array([[0.0], [dc]])
-    v = r - noise
-    with np.errstate(over="ignore", invalid="ignore"):
-        _, out, _ = sig.dlsim((big_a, big_b[:, None], out_c, out_d, 1.0), v[:, None])
+    out = simulate(big_a, big_b[:, None], out_c, out_d, (r - noise)[:, None])
     return out[:, 0] + noise, out[:, 1]
 
 
