@@ -26,6 +26,23 @@ def test_the_blocks_give_dlsim_s_outputs_to_rounding(n, p, q, samples):
     np.testing.assert_allclose(got, expected.reshape(samples, p), rtol=0, atol=1e-12 * np.abs(expected).max())
 
 
+def test_a_plant_behind_a_long_delay_line_as_dlsim():
+    """A lightly damped second-order plant behind 150 samples of delay (the state of a delayed
+    plant: Aᴸ by squaring above 64 states)."""
+    n = 152
+    a = np.zeros((n, n))
+    a[0, 0], a[0, 1], a[1, 0] = 1.96, -0.9801, 1.0  # poles 0.99 ± 0j
+    a[2, 150], a[3:, 2:-1] = 0.0, np.eye(n - 3)  # (the delay line's shift)
+    a[0, -1] = 0.01  # the plant takes the oldest sample
+    b, c, d = np.zeros((n, 1)), np.zeros((1, n)), np.zeros((1, 1))
+    b[2, 0], c[0, 0] = 1.0, 1.0
+    u = np.random.default_rng(2).normal(size=(2000, 1))
+    _, expected, _ = signal.dlsim((a, b, c, d, 1.0), u)
+    got = simulate(a, b, c, d, u)
+    assert np.abs(expected[:151]).max() == 0.0 and np.abs(got[:151]).max() == 0.0  # (nothing before the delay)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+
+
 def test_an_unstable_system_diverges_as_it_does_sample_by_sample():
     rng = np.random.default_rng(1)
     a, b, c, d = _system(rng, 3, 1, 1, 1.8)

@@ -8,9 +8,9 @@ is a fixed linear map of the block's first state and its inputs,
     x((k+1)L) = Aᴸ x(kL) + Σ_i Aᴸ⁻¹⁻ⁱ B u(kL + i),
 
 so a record is N/L matrix-vector steps for the block states and two matrix products for all the
-outputs. The sums are those of the recursion in another order: the outputs agree with ``dlsim``
-to rounding (a few ulp of the largest |y| of a stable loop); an unstable loop diverges to inf/NaN
-as it does sample by sample.
+outputs (C Aʲ and Aʲ B by products with A from either side). The sums are those of the recursion
+in another order: the outputs agree with ``dlsim`` to rounding (a few ulp of the largest |y| of a
+stable loop); an unstable loop diverges to inf/NaN as it does sample by sample.
 """
 
 from __future__ import annotations
@@ -22,6 +22,18 @@ __all__ = ["simulate"]
 #: Samples per block: short enough that Aᴸ keeps the growth of an unstable loop within range as
 #: long as the sample-by-sample recursion does, long enough that the per-block Python step is rare.
 BLOCK = 64
+
+
+def _power(a: np.ndarray, k: int) -> np.ndarray:
+    """Aᵏ: by k products with A for a small state (rounding then accumulates as in the recursion
+    itself; squaring loses a digit on poles near the unit circle), by squaring for a large one (a
+    long delay line: k products would cost k n³)."""
+    if a.shape[0] > BLOCK:
+        return np.linalg.matrix_power(a, k)
+    out = np.eye(a.shape[0])
+    for _ in range(k):
+        out = a @ out
+    return out
 
 
 def simulate(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, u: np.ndarray,
@@ -53,19 +65,20 @@ def simulate(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, u: np.n
     blocks = -(-n_samples // size)
     v = np.zeros((blocks * size, u.shape[1]))
     v[:n_samples] = u  # (zeros after the record: the outputs before them do not depend on them)
-    powers = np.empty((size + 1, n, n))  # A⁰ … Aᴸ
-    powers[0] = np.eye(n)
-    for j in range(size):
-        powers[j + 1] = a @ powers[j]
     p, q = c.shape[0], b.shape[1]
-    free = (c @ powers[:size]).reshape(size * p, n)  # C Aʲ stacked, (L p, n)
-    markov = np.concatenate([d[None], c @ powers[:size - 1] @ b])  # H(0) … H(L − 1), (L, p, q)
+    c_pow = np.empty((size, p, n))  # C Aʲ and Aʲ B, j < L, by products with A from either side (no
+    b_pow = np.empty((size, n, q))  # power of A itself but Aᴸ: a long delay line has n in the hundreds)
+    c_pow[0], b_pow[0] = c, b
+    for j in range(1, size):
+        c_pow[j], b_pow[j] = c_pow[j - 1] @ a, a @ b_pow[j - 1]
+    free = c_pow.reshape(size * p, n)  # C Aʲ stacked, (L p, n)
+    markov = np.concatenate([d[None], c @ b_pow[:size - 1]])  # H(0) … H(L − 1), (L, p, q)
     lag = np.arange(size)[:, None] - np.arange(size)[None, :]  # j − i
     toeplitz = np.where((lag >= 0)[:, :, None, None], markov[np.clip(lag, 0, None)], 0.0)  # (L, L, p, q)
     toeplitz = toeplitz.transpose(0, 2, 1, 3).reshape(size * p, size * q)
-    drive = (powers[size - 1::-1] @ b).transpose(1, 0, 2).reshape(n, size * q)  # Aᴸ⁻¹⁻ⁱ B, (n, L q)
+    drive = b_pow[::-1].transpose(1, 0, 2).reshape(n, size * q)  # Aᴸ⁻¹⁻ⁱ B, (n, L q)
     v = v.reshape(blocks, size * q)
-    a_block = powers[size]
+    a_block = _power(a, size)
     starts = np.empty((blocks, n))
     with np.errstate(over="ignore", invalid="ignore"):
         forced = v @ drive.T
