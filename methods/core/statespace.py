@@ -61,13 +61,20 @@ def simulate(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, u: np.n
     x = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n)
     if n == 0 or n_samples == 0:
         return u @ d.T
+    with np.errstate(over="ignore", invalid="ignore"):  # (an unstable loop overflows as dlsim's does)
+        return _blocks(a, b, c, d, u, x)
+
+
+def _blocks(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """:func:`simulate` of arrays, from the state x (the equations: the module's doc)."""
+    n_samples, n = u.shape[0], a.shape[0]
     size = min(BLOCK, n_samples)
     blocks = -(-n_samples // size)
     v = np.zeros((blocks * size, u.shape[1]))
     v[:n_samples] = u  # (zeros after the record: the outputs before them do not depend on them)
     p, q = c.shape[0], b.shape[1]
-    c_pow = np.empty((size, p, n))  # C Aʲ and Aʲ B, j < L, by products with A from either side (no
-    b_pow = np.empty((size, n, q))  # power of A itself but Aᴸ: a long delay line has n in the hundreds)
+    c_pow = np.empty((size, p, n))  # C Aʲ and Aʲ B for j < L, by products with A from either side:
+    b_pow = np.empty((size, n, q))  # no n × n power but Aᴸ (a long delay line has hundreds of states)
     c_pow[0], b_pow[0] = c, b
     for j in range(1, size):
         c_pow[j], b_pow[j] = c_pow[j - 1] @ a, a @ b_pow[j - 1]
@@ -79,11 +86,10 @@ def simulate(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, u: np.n
     drive = b_pow[::-1].transpose(1, 0, 2).reshape(n, size * q)  # Aᴸ⁻¹⁻ⁱ B, (n, L q)
     v = v.reshape(blocks, size * q)
     a_block = _power(a, size)
+    forced = v @ drive.T
     starts = np.empty((blocks, n))
-    with np.errstate(over="ignore", invalid="ignore"):
-        forced = v @ drive.T
-        for k in range(blocks):
-            starts[k] = x
-            x = a_block @ x + forced[k]
-        y = starts @ free.T + v @ toeplitz.T  # (blocks, L p)
+    for k in range(blocks):
+        starts[k] = x
+        x = a_block @ x + forced[k]
+    y = starts @ free.T + v @ toeplitz.T  # (blocks, L p)
     return y.reshape(blocks * size, p)[:n_samples]
