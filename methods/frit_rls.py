@@ -86,7 +86,6 @@ class RLS:
             th[i] += hi * err  # (7)
         return th
 
-
     def _unrolled3(self) -> Callable[[Sequence[float], float], list[float]]:
         """:meth:`update` for three parameters, its loops written out: three times as fast, the same
         floating-point operations in the same order (so the same numbers, to the bit)."""
@@ -158,8 +157,6 @@ class OnlineTuner:
         self._m_u = FilterState(self.m)
         self._xi_f = [FilterState(b) for b in self.basis]
         self._e_f = [FilterState(b) for b in self.basis]
-        self._xi_steps = [f.step for f in self._xi_f]
-        self._e_steps = [f.step for f in self._e_f]
         self.rls = RLS(self.theta0, self.gamma, self.lam)
         self.theta = [float(v) for v in self.theta0]
         self._comp = DeadZoneCompensator(self.compensator_a) if self.compensator_a else None
@@ -192,7 +189,7 @@ class OnlineTuner:
         n = len(theta)
         a = self.alpha
         th, update = self.rls.theta, self.rls.update  # θ̂, updated in place
-        xi_steps, e_steps = self._xi_steps, self._e_steps
+        xi_steps, e_steps = [f.step for f in self._xi_f], [f.step for f in self._e_f]
         one_minus_m = self._one_minus_m.step
         mu_z, m_u = self._m_u.z, self._m_u.step
         m_r = self._m_r

@@ -137,7 +137,7 @@ def config_values(cfg: DictConfig) -> dict[str, str]:
     try:
         return flatten(OmegaConf.to_container(cfg, resolve=True))
     except Exception:  # noqa: BLE001 - any resolver error; the unresolved values are still what was typed
-        return flatten(OmegaConf.to_container(cfg, resolve=False))
+        return raw_values(cfg)
 
 
 def sweep_axes(config: DictConfig) -> dict[str, list[str]]:

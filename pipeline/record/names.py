@@ -97,12 +97,14 @@ def changed_keys(raw: Mapping[str, str], typed: Sequence[str]) -> set[str]:
             targets.append(".".join([*base, path]))
         if targets:
             refs[key] = targets
+    def touched(target: str) -> bool:  # (the key itself, a key under it, or one it lies under)
+        return any(c == target or c.startswith(target + ".") or target.startswith(c + ".") for c in changed)
+
     grown = True
     while grown:
         grown = False
         for key, targets in refs.items():
-            if key not in changed and any(t in changed or any(c.startswith(t + ".") or t.startswith(c + ".")
-                                                                for c in changed) for t in targets):
+            if key not in changed and any(touched(t) for t in targets):
                 changed.add(key)
                 grown = True
     return changed

@@ -19,6 +19,12 @@ from plants.base import Plant
 from plants.emulate.server import Faults, LineServer
 
 
+def _not_emulable(name: str) -> ConfigError:
+    """The one refusal of a plant that is not a simulator (a device, recorded data)."""
+    return ConfigError("plant", f"{name} is not a simulated plant to emulate (plant=dc_motor, usm, g1, "
+                                "fmu_dc_motor, ...)")
+
+
 def compose_plant(overrides: list[str]) -> Plant:
     """The plant ``python -m pipeline <overrides>`` would build (its errors name ``plant.<key>``)."""
     from pipeline.config.compose import instantiate_group
@@ -29,16 +35,12 @@ def compose_plant(overrides: list[str]) -> Plant:
         cfg = compose_config(overrides)
     except Exception as err:  # noqa: BLE001 - Hydra's override and composition errors: one line
         raise ConfigError("", hydra_error(err, overrides)) from None
-    def refused(name: str) -> ConfigError:
-        return ConfigError("plant", f"{name} is not a simulated plant to emulate (plant=dc_motor, usm, g1, "
-                                    "fmu_dc_motor, ...)")
-
     target = str(cfg.plant.get("_target_", "")) if cfg.get("plant") is not None else ""
     if target.startswith(("plants.device.", "pipeline.data.")):  # (refused before it is built: no device is opened)
-        raise refused(target.rpartition(".")[2])
+        raise _not_emulable(target.rpartition(".")[2])
     plant = instantiate_group(cfg, "plant")
     if not isinstance(plant, Plant) or not plant.simulated:
-        raise refused(type(plant).__name__)
+        raise _not_emulable(type(plant).__name__)
     return plant
 
 

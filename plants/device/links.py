@@ -9,11 +9,17 @@ watchdog of :class:`~plants.device.plant.DevicePlant`.
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from typing import Any
 
 from methods.core.errors import ConfigError, PlantError
 from plants.device.protocol import Reply, parse_reply, request
+
+
+def opcua_double(ua: Any, value: float) -> Any:
+    """An OPC UA Double value (asyncua's ``ua`` module passed in: its caller imports it once, not per sample)."""
+    return ua.DataValue(ua.Variant(float(value), ua.VariantType.Double))
 
 __all__ = ["Link", "OPCUALink", "SerialLink"]
 
@@ -137,7 +143,7 @@ class OPCUALink(Link):
             why = " ".join(str(err).split())[:160] or type(err).__name__
             raise ConfigError("plant.url", f"cannot connect to {self.url}: {why}") from None
         self._client = client
-        self._double = lambda v: ua.DataValue(ua.Variant(float(v), ua.VariantType.Double))
+        self._double = functools.partial(opcua_double, ua)
         try:
             self._u, self._y = client.get_node(self.input_node), client.get_node(self.output_node)
             name = str(self._y.read_browse_name().Name)

@@ -11,6 +11,7 @@ on, writes are never answered (the host's watchdog fires).
 from __future__ import annotations
 
 import asyncio
+import functools
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -18,6 +19,7 @@ from typing import Any
 from urllib.parse import urlparse
 
 from plants.base import Plant
+from plants.device.links import opcua_double
 from plants.emulate.server import Emulation, Faults
 
 __all__ = ["OPCUAServer"]
@@ -56,9 +58,7 @@ class OPCUAServer(Emulation):
         from asyncua.common.callback import CallbackType
 
         logging.getLogger("asyncua").setLevel(logging.ERROR)  # (an open endpoint on loopback: no security notices)
-
-        def double(v: float) -> Any:
-            return ua.DataValue(ua.Variant(float(v), ua.VariantType.Double))
+        double = functools.partial(opcua_double, ua)
 
         server = Server()
         await server.init()
