@@ -10,6 +10,23 @@ import pytest
 from helpers import cli, compose
 
 
+def test_a_run_names_its_commit_and_git_is_asked_once_per_process(monkeypatch):
+    """The provenance tag is the checkout's commit, from one ``git`` call however many runs follow."""
+    import subprocess
+
+    from helpers import ROOT
+    from pipeline.record import names
+
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
+    calls = []
+    real = subprocess.run
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: calls.append(a) or real(*a, **k))
+    names.git_commit.cache_clear()
+    tags = [names.provenance_tags(None) for _ in range(3)]
+    assert [t.get("mlflow.source.git.commit") for t in tags] == [head.stdout.strip() or None] * 3
+    assert len(calls) == 1
+
+
 def test_main_job_records_summary_and_mlflow(run):
     doc, out = run("plant=g1", "method=vrft", "data.duration=20", "plots=true")
     assert doc["status"] == "ok" and doc["error"] is None

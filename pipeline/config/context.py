@@ -103,14 +103,33 @@ def job_context() -> JobContext:
 
 
 def compose_config(overrides: Sequence[str] = (), return_hydra_config: bool = False) -> DictConfig:
-    """The config ``python -m pipeline <overrides>`` composes (inside a running Hydra app too)."""
-    from hydra import compose, initialize_config_dir
+    """The config ``python -m pipeline <overrides>`` composes (inside a running Hydra app too), each
+    shape of overrides once per process (``hydra_plugins.ddtune_launcher._loader``)."""
+    from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     if GlobalHydra.instance().is_initialized():
-        return compose("config", overrides=list(overrides), return_hydra_config=return_hydra_config)
+        return _compose(overrides, return_hydra_config)
     with initialize_config_dir(version_base="1.3", config_dir=str(config_dir())):
+        return _compose(overrides, return_hydra_config)
+
+
+def _compose(overrides: Sequence[str], return_hydra_config: bool) -> DictConfig:
+    """Hydra's ``compose`` through :class:`ShapeCachingConfigLoader` over the running Hydra's search
+    path (its own loader put back after)."""
+    from hydra import compose
+    from hydra.core.global_hydra import GlobalHydra
+
+    from hydra_plugins.ddtune_launcher._loader import ShapeCachingConfigLoader
+
+    hydra = GlobalHydra.instance().hydra
+    assert hydra is not None
+    own = hydra.config_loader
+    hydra.config_loader = ShapeCachingConfigLoader.of(own)
+    try:
         return compose("config", overrides=list(overrides), return_hydra_config=return_hydra_config)
+    finally:
+        hydra.config_loader = own
 
 
 def flatten(cfg: Mapping[str, Any], prefix: str = "") -> dict[str, str]:

@@ -4,6 +4,7 @@ and provenance tags (the URLs of the UI: :mod:`pipeline.record.links`)."""
 
 from __future__ import annotations
 
+import functools
 import getpass
 import math
 import os
@@ -174,7 +175,11 @@ def sweep_metrics(values: Sequence[tuple[str, float]], metric: str = "J") -> dic
     return out
 
 
+@functools.lru_cache(maxsize=8)
 def git_commit(folder: Path) -> str | None:
+    """The commit checked out in ``folder`` (None outside a repository, or without git). Asked once
+    per process: the code a process runs is the code it imported, so a later commit is not its own
+    (and a sweep's worker does not start git for every job)."""
     try:
         res = subprocess.run(["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True,
                              timeout=5)

@@ -1,0 +1,164 @@
+"""Hydra's config loader, composing each shape of job once per process.
+
+Hydra composes every job from nothing: the defaults tree, each YAML file it names, each merged in
+turn (about 0.12 s for the pipeline's config, most of a small job's set-up in a sweep's worker and
+most of an in-process test). What the group choices compose does not depend on the values typed
+beside them: Hydra applies those afterwards, to the merged config, one by one
+(``ConfigLoaderImpl._apply_overrides_to_config``). So this loader composes a *shape* (the config
+name, the run mode and the overrides that are not plain values, as Hydra tells them apart) once, and
+for a job of that shape applies the job's values to a deep copy with the function Hydra uses, then
+sets what Hydra's composition derives from all the overrides: the override lists,
+``hydra.job.override_dirname``, the working folder and the copied environment.
+
+What this cannot reproduce exactly is composed from scratch: a sweep override (``a=1,2``), a value
+for a key Hydra's composition itself reads or writes (``hydra.searchpath``, ``hydra.runtime``,
+``hydra.job.env_copy``/``env_set``), a config with a search path of its own. A shape is reused only
+while the config files of the search path (name, size, modification time) and the config store are
+unchanged, so a config edited in the same process composes again.
+
+(The leading underscore keeps the module out of Hydra's plugin scan, which executes every other
+module of ``hydra_plugins`` again whenever it runs, as a launcher's worker does for each job: that
+would empty the cache and redefine the class.)
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import sys
+from collections import OrderedDict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
+from hydra.core.config_store import ConfigStore
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import Override
+from hydra.errors import ConfigCompositionException
+from hydra.types import RunMode
+from omegaconf import DictConfig, open_dict
+from omegaconf.errors import OmegaConfBaseException
+
+__all__ = ["ShapeCachingConfigLoader"]
+
+#: Keys that Hydra's composition reads or sets after the merge: a value for one composes from scratch.
+COMPOSED_BY_HYDRA = ("hydra.searchpath", "hydra.runtime", "hydra.job.env_copy", "hydra.job.env_set")
+
+#: Shapes kept per process (the least recently used are dropped beyond this).
+MAX_SHAPES = 64
+
+_shapes: OrderedDict[tuple[Any, ...], DictConfig] = OrderedDict()
+
+
+class ShapeCachingConfigLoader(ConfigLoaderImpl):
+    """:class:`ConfigLoaderImpl` whose :meth:`load_configuration` composes each shape once (see the module doc)."""
+
+    @classmethod
+    def of(cls, loader: ConfigLoaderImpl) -> ShapeCachingConfigLoader:
+        """This loader over ``loader``'s search path and repository."""
+        if isinstance(loader, cls):
+            return loader
+        new = cls.__new__(cls)
+        new.__dict__.update(loader.__dict__)
+        return new
+
+    def load_configuration(self, config_name: str | None, overrides: list[str], run_mode: RunMode,
+                           from_shell: bool = True, validate_sweep_overrides: bool = True) -> DictConfig:
+        parsed = OverridesParser.create().parse_overrides(overrides=list(overrides))
+        split = self._split(parsed)
+        if split is None:
+            return super().load_configuration(config_name, overrides, run_mode, from_shell, validate_sweep_overrides)
+        shape, values = split
+        key = (self._sources(), config_name, run_mode, _job_name(), tuple(o.input_line for o in shape))
+        base = _shapes.get(key)
+        if base is None:
+            base = super().load_configuration(config_name, [o.input_line for o in shape], run_mode, from_shell,
+                                              validate_sweep_overrides)
+            if base.hydra.searchpath:  # (a search path of the config's own: its groups are not known here)
+                return super().load_configuration(config_name, overrides, run_mode, from_shell,
+                                                  validate_sweep_overrides)
+            _shapes[key] = base
+            while len(_shapes) > MAX_SHAPES:
+                _shapes.popitem(last=False)
+        _shapes.move_to_end(key)
+        cfg = copy.deepcopy(base)
+        try:
+            ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
+        except OmegaConfBaseException as err:  # (as Hydra's load_configuration reports it)
+            raise ConfigCompositionException().with_traceback(sys.exc_info()[2]) from err
+        _derived(cfg, parsed)
+        return cfg
+
+    def _split(self, parsed: Sequence[Override]) -> tuple[list[Override], list[Override]] | None:
+        """(shape, values) as Hydra's defaults list tells them apart; None: compose from scratch."""
+        shape, values = [], []
+        for o in parsed:
+            if o.is_sweep_override():
+                return None
+            if isinstance(o.value(), dict) or not self.repository.group_exists(o.key_or_group):
+                if o.key_or_group.startswith(COMPOSED_BY_HYDRA):
+                    return None
+                values.append(o)
+            else:
+                shape.append(o)
+        return shape, values
+
+    def _sources(self) -> tuple[Any, ...]:
+        """The search path, each file of its folders (name, size, modification time) and the config store."""
+        out: list[Any] = []
+        for element in self.config_search_path.get_path():
+            out.append((element.provider, element.path))
+            path = element.path or ""
+            if path and (path.startswith("file://") or "://" not in path):  # (a bare path: a folder, as for Hydra)
+                out.append(_files(Path(path.removeprefix("file://"))))
+        out.append(_store(ConfigStore.instance().repo))
+        return tuple(out)
+
+
+def _derived(cfg: DictConfig, parsed: Sequence[Override]) -> None:
+    """What Hydra's composition sets from all the overrides, after applying them."""
+    app = [o for o in parsed if not o.is_hydra_override()]
+    hc = cfg.hydra
+    hc.overrides.hydra = [o.input_line for o in parsed if o.is_hydra_override()]
+    hc.overrides.task = [o.input_line for o in app]
+    with open_dict(hc):
+        for name in hc.job.env_copy:
+            hc.job.env_set[name] = os.environ[name]
+    hc.runtime.cwd = os.getcwd()
+    dirname = hc.job.config.override_dirname
+    hc.job.override_dirname = get_overrides_dirname(overrides=app, kv_sep=dirname.kv_sep, item_sep=dirname.item_sep,
+                                                    exclude_keys=dirname.exclude_keys)
+
+
+def _files(folder: Path) -> tuple[tuple[str, int, int], ...]:
+    out = []
+    for dirpath, _, names in os.walk(folder):
+        for name in names:
+            try:
+                st = os.stat(os.path.join(dirpath, name))
+            except OSError:
+                continue
+            out.append((os.path.join(dirpath, name), st.st_size, st.st_mtime_ns))
+    return tuple(sorted(out))
+
+
+def _store(node: dict[str, Any], prefix: str = "") -> tuple[tuple[str, str], ...]:
+    """The config store's entries by content (a launcher's worker receives a new copy of the store with
+    each job)."""
+    out: list[tuple[str, str]] = []
+    for name, value in node.items():
+        if isinstance(value, dict):
+            out.extend(_store(value, f"{prefix}{name}/"))
+        else:
+            out.append((f"{prefix}{name}", repr(value)))
+    return tuple(sorted(out))
+
+
+def _job_name() -> str | None:
+    from hydra.core.utils import JobRuntime
+
+    try:
+        return str(JobRuntime.instance().get("name"))
+    except KeyError:
+        return None

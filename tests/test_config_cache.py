@@ -1,0 +1,126 @@
+"""The shape-caching config loader (hydra_plugins/ddtune_launcher/_loader.py) composes what Hydra's
+own loader composes: the same config, Hydra's node included, and the same errors."""
+
+from __future__ import annotations
+
+import pytest
+from omegaconf import OmegaConf
+
+from helpers import compose
+
+#: Group choices, values, additions, deletions, dicts, interpolations, packages, Hydra's own keys.
+OVERRIDES = [
+    [],
+    ["plant=g1", "seed=3"],
+    ["plant=g1", "method=vrft", "plots=false", "data.duration=5", "tracking.root='/tmp/a b?c'"],
+    ["plant=g1", "method=vrft", "+foo=1", "~acquire.dry_run"],
+    ["experiment=table1", "case=case3", "seed=2"],
+    ["plant=wood_berry", "controller=pi_diagonal", "acquire.initial_params={KP_11: 0.375, KI_11: 0.04524}"],
+    ["plant=tf", "plant.num=[1]", "plant.den=[1, 2, 1]", "seed=${plant.sample_time}"],
+    ["reference_model@method.reference_model=auto", "seed=1"],
+    ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "hydra.job.config.override_dirname.kv_sep=:", "seed=4"],
+    ["hydra.job.env_copy=[HOME]", "seed=5"],  # (a key of Hydra's composition: composed from scratch)
+    ["method=mvrft_d", "optimiser.bounds.lb=[1, 1, 1]", "plant.den=[1, nan]"],
+    # errors: an unknown option, a key the config lacks, a value of the wrong type, a sweep in a run
+    ["plant=g42"],
+    ["plant=g1", "plant.nosie_std=0.1"],
+    ["plant=g1", "acquire.repeats=abc"],
+    ["plant=g1", "seed=0,1"],
+]
+
+
+def hydras(overrides):
+    """What Hydra's own loader composes."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    from pipeline.config.context import config_dir
+
+    with initialize_config_dir(version_base="1.3", config_dir=str(config_dir())):
+        return hydra_compose("config", overrides=overrides, return_hydra_config=True)
+
+
+def outcome(fn, overrides):
+    try:
+        return repr(OmegaConf.to_container(fn(overrides), resolve=False))  # (repr: NaN equals NaN)
+    except Exception as err:  # noqa: BLE001 - the error is the outcome compared
+        return f"{type(err).__name__}: {err}"
+
+
+@pytest.mark.parametrize("overrides", OVERRIDES, ids=" ".join)
+def test_a_shape_composed_again_is_what_hydra_composes(overrides):
+    mine = [outcome(lambda o: compose(o, return_hydra_config=True), overrides) for _ in range(2)]  # (cold, warm)
+    assert mine[0] == mine[1] == outcome(hydras, overrides)
+
+
+def test_each_composition_is_a_copy_of_its_shape():
+    first = compose(["plant=g1", "seed=1"])
+    first.plant.sample_time = 99.0
+    first.data.duration = 1
+    again = compose(["plant=g1", "seed=2"])
+    assert again.plant.sample_time != 99.0 and again.data.duration != 1 and again.seed == 2
+
+
+def test_an_edited_config_composes_again(tmp_path):
+    """A config file changed in the same process (a user's notebook, a test writing one) is read again."""
+    import os
+
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.types import RunMode
+
+    from hydra_plugins.ddtune_launcher._loader import ShapeCachingConfigLoader
+
+    (tmp_path / "plant").mkdir()
+    (tmp_path / "config.yaml").write_text("defaults:\n  - plant: a\n  - _self_\nseed: 0\n")
+    group = tmp_path / "plant" / "a.yaml"
+    group.write_text("gain: 1\n")
+    with initialize_config_dir(version_base="1.3", config_dir=str(tmp_path)):
+        loader = ShapeCachingConfigLoader.of(GlobalHydra.instance().hydra.config_loader)
+
+        def gain(*overrides):
+            return loader.load_configuration("config", list(overrides), RunMode.RUN).plant.gain
+
+        assert gain("seed=1") == 1 and gain("seed=2") == 1
+        group.write_text("gain: 22\n")
+        os.utime(group, ns=(group.stat().st_atime_ns, group.stat().st_mtime_ns + 10**9))
+        assert gain("seed=3") == 22
+        assert loader.load_configuration("config", ["seed=4"], RunMode.RUN).hydra.overrides.task == ["seed=4"]
+
+
+def test_the_sweeper_hands_its_launcher_the_caching_loader():
+    """Every process that runs a sweep's jobs composes through the caching loader (it pickles)."""
+    import pickle
+    from types import SimpleNamespace
+
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from pipeline.config.context import config_dir
+
+    with initialize_config_dir(version_base="1.3", config_dir=str(config_dir())):
+        from hydra_plugins.ddtune_launcher._loader import ShapeCachingConfigLoader
+        from hydra_plugins.ddtune_launcher.sweeper import ShapeCheckedSweeper
+
+        master = compose(["plant=g1"], return_hydra_config=True)
+        sweeper = ShapeCheckedSweeper(max_batch_size=None, params=None)
+        context = SimpleNamespace(config_loader=GlobalHydra.instance().config_loader(), callbacks=None)
+        sweeper.setup(hydra_context=context, task_function=lambda cfg: None, config=master)
+        loader = sweeper.launcher.hydra_context.config_loader
+        assert isinstance(loader, ShapeCachingConfigLoader)
+        job = pickle.loads(pickle.dumps(loader)).load_sweep_config(master, ["plant=g1", "seed=7"])
+        assert job.seed == 7 and list(job.hydra.overrides.task) == ["plant=g1", "seed=7"]
+
+
+def test_the_shapes_outlive_hydras_plugin_scan():
+    """A launcher's worker scans Hydra's plugins again for each job (executing their modules anew):
+    the kept shapes are not in a module it executes."""
+    from hydra.core.plugins import Plugins
+
+    import hydra_plugins
+    from hydra_plugins.ddtune_launcher import _loader
+
+    compose(["plant=g1", "seed=1"])
+    kept = dict(_loader._shapes)
+    Plugins._scan_all_plugins([hydra_plugins])
+    assert kept and dict(_loader._shapes) == kept
