@@ -88,6 +88,28 @@ def test_an_edited_config_composes_again(tmp_path):
         assert loader.load_configuration("config", ["seed=4"], RunMode.RUN).hydra.overrides.task == ["seed=4"]
 
 
+def test_a_config_with_its_own_search_path_composes_as_hydra_does(tmp_path):
+    """A group found only on the config's own ``hydra.searchpath`` is a group choice, not a value."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.types import RunMode
+
+    from hydra_plugins.ddtune_launcher._loader import ShapeCachingConfigLoader
+
+    main, extra = tmp_path / "main", tmp_path / "extra"
+    (extra / "plant").mkdir(parents=True)
+    main.mkdir()
+    (main / "config.yaml").write_text(f"defaults:\n  - _self_\nseed: 0\nhydra:\n  searchpath: [file://{extra}]\n")
+    (extra / "plant" / "b.yaml").write_text("gain: 3\n")
+    with initialize_config_dir(version_base="1.3", config_dir=str(main)):
+        loader = ShapeCachingConfigLoader.of(GlobalHydra.instance().hydra.config_loader)
+        mine = [loader.load_configuration("config", ["+plant=b", f"seed={s}"], RunMode.RUN) for s in (1, 2)]
+        theirs = hydra_compose("config", overrides=["+plant=b", "seed=2"], return_hydra_config=True)
+    assert mine[0].plant.gain == mine[1].plant.gain == 3 and mine[1].seed == 2
+    assert repr(OmegaConf.to_container(mine[1], resolve=False)) == repr(OmegaConf.to_container(theirs, resolve=False))
+
+
 def test_the_sweeper_hands_its_launcher_the_caching_loader():
     """Every process that runs a sweep's jobs composes through the caching loader (it pickles)."""
     import pickle

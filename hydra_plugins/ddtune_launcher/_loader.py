@@ -24,6 +24,7 @@ would empty the cache and redefine the class.)
 from __future__ import annotations
 
 import copy
+import importlib.util
 import os
 import sys
 from collections import OrderedDict
@@ -49,6 +50,7 @@ COMPOSED_BY_HYDRA = ("hydra.searchpath", "hydra.runtime", "hydra.job.env_copy", 
 MAX_SHAPES = 64
 
 _shapes: OrderedDict[tuple[Any, ...], DictConfig] = OrderedDict()
+_own_search_path: set[tuple[Any, ...]] = set()  # (shapes whose config names a search path: composed from scratch)
 
 
 class ShapeCachingConfigLoader(ConfigLoaderImpl):
@@ -71,11 +73,14 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
             return super().load_configuration(config_name, overrides, run_mode, from_shell, validate_sweep_overrides)
         shape, values = split
         key = (self._sources(), config_name, run_mode, _job_name(), tuple(o.input_line for o in shape))
+        if key in _own_search_path:
+            return super().load_configuration(config_name, overrides, run_mode, from_shell, validate_sweep_overrides)
         base = _shapes.get(key)
         if base is None:
             base = super().load_configuration(config_name, [o.input_line for o in shape], run_mode, from_shell,
                                               validate_sweep_overrides)
             if base.hydra.searchpath:  # (a search path of the config's own: its groups are not known here)
+                _own_search_path.add(key)
                 return super().load_configuration(config_name, overrides, run_mode, from_shell,
                                                   validate_sweep_overrides)
             _shapes[key] = base
@@ -105,13 +110,14 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
         return shape, values
 
     def _sources(self) -> tuple[Any, ...]:
-        """The search path, each file of its folders (name, size, modification time) and the config store."""
+        """The search path, each file of its folders (``file://`` and ``pkg://``: name, size,
+        modification time) and the config store."""
         out: list[Any] = []
         for element in self.config_search_path.get_path():
             out.append((element.provider, element.path))
-            path = element.path or ""
-            if path and (path.startswith("file://") or "://" not in path):  # (a bare path: a folder, as for Hydra)
-                out.append(_files(Path(path.removeprefix("file://"))))
+            folder = _folder(element.path or "")
+            if folder is not None:
+                out.append(_files(folder))
         out.append(_store(ConfigStore.instance().repo))
         return tuple(out)
 
@@ -129,6 +135,21 @@ def _derived(cfg: DictConfig, parsed: Sequence[Override]) -> None:
     dirname = hc.job.config.override_dirname
     hc.job.override_dirname = get_overrides_dirname(overrides=app, kv_sep=dirname.kv_sep, item_sep=dirname.item_sep,
                                                     exclude_keys=dirname.exclude_keys)
+
+
+def _folder(path: str) -> Path | None:
+    """The folder of a search path's element (``file://``, a bare path or ``pkg://``; None for the
+    config store's ``structured://``)."""
+    if path.startswith("pkg://"):
+        try:
+            spec = importlib.util.find_spec(path[len("pkg://"):].replace("/", "."))
+        except (ImportError, ValueError):
+            return None
+        locations = list(spec.submodule_search_locations or []) if spec is not None else []
+        return Path(locations[0]) if locations else None
+    if not path or ("://" in path and not path.startswith("file://")):
+        return None
+    return Path(path.removeprefix("file://"))
 
 
 def _files(folder: Path) -> tuple[tuple[str, int, int], ...]:
