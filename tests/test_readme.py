@@ -153,8 +153,8 @@ def test_documented_sweeps_and_side_commands_run_as_written(tmp_path):
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     for command in COMMANDS:
-        if command in SINGLE or any(c in command for c in CLUSTER):
-            continue
+        if command in SINGLE or command in DEVICE or any(c in command for c in CLUSTER):
+            continue  # (the device sessions run against the emulators their document starts: test_device.py)
         before = set((tmp_path / "outputs").glob("multirun/*/*/summary.csv"))
         res = subprocess.run(as_typed(command), cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
         assert res.returncode == 0, (" ".join(command), res.stderr[-2000:])

@@ -80,6 +80,8 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
             base = super().load_configuration(config_name, [o.input_line for o in shape], run_mode, from_shell,
                                               validate_sweep_overrides)
             if base.hydra.searchpath:  # (a search path of the config's own: its groups are not known here)
+                if len(_own_search_path) >= MAX_SHAPES:
+                    _own_search_path.clear()
                 _own_search_path.add(key)
                 return super().load_configuration(config_name, overrides, run_mode, from_shell,
                                                   validate_sweep_overrides)
