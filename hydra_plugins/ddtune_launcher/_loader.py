@@ -16,6 +16,11 @@ for a key Hydra's composition itself reads or writes (``hydra.searchpath``, ``hy
 while the config files of the search path (name, size, modification time) and the config store are
 unchanged, so a config edited in the same process composes again.
 
+It builds on three of Hydra's own functions (``ConfigLoaderImpl.load_configuration``, its
+``_apply_overrides_to_config`` and ``get_overrides_dirname``), which is why ``hydra-core`` is
+pinned to 1.3.x; ``tests/test_config_cache.py`` compares every result and error with Hydra's own
+loader.
+
 (The leading underscore keeps the module out of Hydra's plugin scan, which executes every other
 module of ``hydra_plugins`` again whenever it runs, as a launcher's worker does for each job: that
 would empty the cache and redefine the class.)
