@@ -32,6 +32,7 @@ import copy
 import importlib.util
 import os
 import sys
+import threading
 from collections import OrderedDict
 from collections.abc import Sequence
 from pathlib import Path
@@ -55,6 +56,7 @@ COMPOSED_BY_HYDRA = ("hydra.searchpath", "hydra.runtime", "hydra.job.env_copy", 
 MAX_SHAPES = 64
 
 _shapes: OrderedDict[tuple[Any, ...], DictConfig] = OrderedDict()
+_lock = threading.Lock()  # (a launcher may compose from threads: joblib's threading backend)
 _own_search_path: set[tuple[Any, ...]] = set()  # (shapes whose config names a search path: composed from scratch)
 
 
@@ -74,26 +76,11 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
                            from_shell: bool = True, validate_sweep_overrides: bool = True) -> DictConfig:
         parsed = OverridesParser.create().parse_overrides(overrides=list(overrides))
         split = self._split(parsed)
-        if split is None:
+        base = None if split is None else self._shape(config_name, split[0], run_mode, from_shell,
+                                                      validate_sweep_overrides)
+        if split is None or base is None:
             return super().load_configuration(config_name, overrides, run_mode, from_shell, validate_sweep_overrides)
-        shape, values = split
-        key = (self._sources(), config_name, run_mode, _job_name(), tuple(o.input_line for o in shape))
-        if key in _own_search_path:
-            return super().load_configuration(config_name, overrides, run_mode, from_shell, validate_sweep_overrides)
-        base = _shapes.get(key)
-        if base is None:
-            base = super().load_configuration(config_name, [o.input_line for o in shape], run_mode, from_shell,
-                                              validate_sweep_overrides)
-            if base.hydra.searchpath:  # (a search path of the config's own: its groups are not known here)
-                if len(_own_search_path) >= MAX_SHAPES:
-                    _own_search_path.clear()
-                _own_search_path.add(key)
-                return super().load_configuration(config_name, overrides, run_mode, from_shell,
-                                                  validate_sweep_overrides)
-            _shapes[key] = base
-            while len(_shapes) > MAX_SHAPES:
-                _shapes.popitem(last=False)
-        _shapes.move_to_end(key)
+        values = split[1]
         cfg = copy.deepcopy(base)
         try:
             ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
@@ -101,6 +88,30 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
             raise ConfigCompositionException().with_traceback(sys.exc_info()[2]) from err
         _derived(cfg, parsed)
         return cfg
+
+    def _shape(self, config_name: str | None, shape: Sequence[Override], run_mode: RunMode, from_shell: bool,
+               validate_sweep_overrides: bool) -> DictConfig | None:
+        """What ``shape`` composes, kept per process; None for a config that names its own search path."""
+        key = (self._sources(), config_name, run_mode, _job_name(), tuple(o.input_line for o in shape))
+        if key in _own_search_path:
+            return None
+        with _lock:
+            base = _shapes.get(key)
+            if base is not None:
+                _shapes.move_to_end(key)
+                return base
+        base = super().load_configuration(config_name, [o.input_line for o in shape], run_mode, from_shell,
+                                          validate_sweep_overrides)
+        if base.hydra.searchpath:  # (its groups are not known to this loader's repository)
+            if len(_own_search_path) >= MAX_SHAPES:
+                _own_search_path.clear()
+            _own_search_path.add(key)
+            return None
+        with _lock:
+            _shapes[key] = base
+            while len(_shapes) > MAX_SHAPES:
+                _shapes.popitem(last=False)
+        return base
 
     def _split(self, parsed: Sequence[Override]) -> tuple[list[Override], list[Override]] | None:
         """(shape, values) as Hydra's defaults list tells them apart; None: compose from scratch."""
