@@ -9,6 +9,7 @@ data's by √2.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from collections.abc import Mapping
 from dataclasses import replace
@@ -38,7 +39,26 @@ def virtual_prediction(step: StepOptions, data: Experiment, result: TuningResult
     sigma = noise_level(averaged.y)
     point = _predict(step, averaged, result, sigma, target,
                      theta0 if data.meta.get("loop") == "closed" else None)
-    samples, factor, how = [], 1.0, ""
+    with _quiet():  # (the data's warnings were said once, for the point itself)
+        samples, factor, how = _replicas(step, data, averaged, result, sigma, target, theta0, seed)
+    bands = widen(bands_from(samples, point.figures), point.figures, factor) if samples else \
+        {k: (v, v) for k, v in point.figures.items()}
+    bands = widened(bands, point.bands)  # (the interpolation's own uncertainty of the margins)
+    bands.pop("J0", None)
+    notes = (f"band: {how}",) if how else ("band: the data is noise-free, the prediction exact",)
+    if "J" in point.figures and point.y is not None:
+        notes += ("J predicted over the step's stretch of the record from "
+                  f"{point.start * data.ts:g} s, J0 likewise",)
+    return replace(point, bands=bands, notes=point.notes + notes)
+
+
+def _replicas(step: StepOptions, data: Experiment, averaged: Experiment, result: TuningResult, sigma: float,
+              target: np.ndarray | None, theta0: np.ndarray | None, seed: Any
+              ) -> tuple[list[dict[str, float]], float, str]:
+    """The figures of the data's single runs (or of replicas with its noise again), the factor that
+    scales their spread to the band of the average, and how the band was made."""
+    samples: list[dict[str, float]] = []
+    factor, how = 1.0, ""
     if data.u_runs is not None and data.y_runs is not None and data.u_runs.shape[0] > 1:
         runs = data.u_runs.shape[0]
         for i in np.linspace(0, runs - 1, min(SAMPLES, runs)).astype(int):
@@ -53,15 +73,19 @@ def virtual_prediction(step: StepOptions, data: Experiment, result: TuningResult
             u = averaged.u - (c0.filter(n) if c0 is not None else 0.0)
             samples.append(_figures(step, averaged.with_(y=averaged.y + n, u=u), result, sigma * np.sqrt(2), target))
         factor, how = 1 / np.sqrt(2), f"{SAMPLES} replicas of the data with its noise ({sigma:.3g}) again, over √2"
-    bands = widen(bands_from(samples, point.figures), point.figures, factor) if samples else \
-        {k: (v, v) for k, v in point.figures.items()}
-    bands = widened(bands, point.bands)  # (the interpolation's own uncertainty of the margins)
-    bands.pop("J0", None)
-    notes = (f"band: {how}",) if how else ("band: the data is noise-free, the prediction exact",)
-    if "J" in point.figures and point.y is not None:
-        notes += ("J predicted over the step's stretch of the record from "
-                  f"{point.start * data.ts:g} s, J0 likewise",)
-    return replace(point, bands=bands, notes=point.notes + notes)
+    return samples, factor, how
+
+
+@contextlib.contextmanager
+def _quiet():
+    """The V-Tiger model's warnings held back (one ``setLevel`` each way: it clears every logger's cache)."""
+    quiet = logging.getLogger("methods.vtiger.virtual_model")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        quiet.setLevel(level)
 
 
 def _predict(step: StepOptions, data: Experiment, result: TuningResult, sigma: float = 0.0,
@@ -102,15 +126,10 @@ def _predict(step: StepOptions, data: Experiment, result: TuningResult, sigma: f
 
 def _figures(step: StepOptions, data: Experiment, result: TuningResult, sigma: float,
              target: np.ndarray | None = None) -> dict[str, float]:
-    quiet = logging.getLogger("methods.vtiger.virtual_model")
-    level = quiet.level
-    quiet.setLevel(logging.ERROR)  # (the data's warnings were said once, for the point itself)
     try:
         return dict(_predict(step, data, result, sigma, target).figures)
     except Exception:  # noqa: BLE001 - a replica that fails counts as none
         return {}
-    finally:
-        quiet.setLevel(level)
 
 
 def response_prediction(model: VirtualModel, ev: Mapping[str, np.ndarray]) -> Prediction:
