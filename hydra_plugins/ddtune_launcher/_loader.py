@@ -42,6 +42,7 @@ from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_d
 from hydra.core.config_store import ConfigStore
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override
+from hydra.core.utils import JobRuntime
 from hydra.errors import ConfigCompositionException
 from hydra.types import RunMode
 from omegaconf import DictConfig, open_dict
@@ -93,21 +94,21 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
                validate_sweep_overrides: bool) -> DictConfig | None:
         """What ``shape`` composes, kept per process; None for a config that names its own search path."""
         key = (self._sources(), config_name, run_mode, _job_name(), tuple(o.input_line for o in shape))
-        if key in _own_search_path:
-            return None
         with _lock:
+            if key in _own_search_path:
+                return None
             base = _shapes.get(key)
             if base is not None:
                 _shapes.move_to_end(key)
                 return base
         base = super().load_configuration(config_name, [o.input_line for o in shape], run_mode, from_shell,
                                           validate_sweep_overrides)
-        if base.hydra.searchpath:  # (its groups are not known to this loader's repository)
-            if len(_own_search_path) >= MAX_SHAPES:
-                _own_search_path.clear()
-            _own_search_path.add(key)
-            return None
         with _lock:
+            if base.hydra.searchpath:  # (its groups are not known to this loader's repository)
+                if len(_own_search_path) >= MAX_SHAPES:
+                    _own_search_path.clear()
+                _own_search_path.add(key)
+                return None
             _shapes[key] = base
             while len(_shapes) > MAX_SHAPES:
                 _shapes.popitem(last=False)
@@ -195,8 +196,6 @@ def _store(node: dict[str, Any], prefix: str = "") -> tuple[tuple[str, str], ...
 
 
 def _job_name() -> str | None:
-    from hydra.core.utils import JobRuntime
-
     try:
         return str(JobRuntime.instance().get("name"))
     except KeyError:

@@ -98,6 +98,7 @@ def changed_keys(raw: Mapping[str, str], typed: Sequence[str]) -> set[str]:
             targets.append(".".join([*base, path]))
         if targets:
             refs[key] = targets
+
     def touched(target: str) -> bool:  # (the key itself, a key under it, or one it lies under)
         return any(c == target or c.startswith(target + ".") or target.startswith(c + ".") for c in changed)
 

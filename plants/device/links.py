@@ -16,12 +16,12 @@ from typing import Any
 from methods.core.errors import ConfigError, PlantError
 from plants.device.protocol import Reply, parse_reply, request
 
+__all__ = ["Link", "OPCUALink", "SerialLink", "opcua_double"]
+
 
 def opcua_double(ua: Any, value: float) -> Any:
     """An OPC UA Double value (asyncua's ``ua`` module passed in: its caller imports it once, not per sample)."""
     return ua.DataValue(ua.Variant(float(value), ua.VariantType.Double))
-
-__all__ = ["Link", "OPCUALink", "SerialLink"]
 
 
 class Link:
