@@ -98,8 +98,11 @@ def run() -> None:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     full = "HYDRA_FULL_ERROR" in os.environ  # (the user's: Hydra's own tracebacks)
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")  # (Hydra raises its errors here, where they become one line)
+    from hydra_plugins.ddtune_launcher._loader import in_hydras_main
+
     try:
-        main()
+        with in_hydras_main():
+            main()
     except KeyboardInterrupt:
         interrupted()
     except Exception as err:

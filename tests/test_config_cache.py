@@ -146,3 +146,67 @@ def test_the_shapes_outlive_hydras_plugin_scan():
     kept = dict(_loader._shapes)
     Plugins._scan_all_plugins([hydra_plugins])
     assert kept and dict(_loader._shapes) == kept
+
+
+#: Shapes that share most of their files (each composed once here, after nothing was read).
+SHAPES = [["plant=g1"], ["plant=g2", "method=frit"], ["experiment=table1", "case=case3"],
+          ["plant=wood_berry", "controller=pi_diagonal"], ["plant=g1", "hydra/launcher=joblib"]]
+
+
+def test_new_shapes_read_each_file_once_and_compose_as_hydra_does(monkeypatch):
+    """A shape composed for the first time reads only the files no earlier composition read, and
+    still composes exactly what Hydra's own loader composes."""
+    import collections
+
+    from hydra._internal.core_plugins.file_config_source import FileConfigSource
+
+    from hydra_plugins.ddtune_launcher import _loader
+
+    reads: collections.Counter[str] = collections.Counter()
+    own = FileConfigSource.load_config
+
+    def counted(self, config_path):
+        reads[config_path] += 1
+        return own(self, config_path)
+
+    monkeypatch.setattr(_loader, "_reads", collections.OrderedDict())
+    monkeypatch.setattr(_loader, "_shapes", collections.OrderedDict())
+    monkeypatch.setattr(FileConfigSource, "load_config", counted)
+    mine = [outcome(lambda o: compose(o, return_hydra_config=True), shape) for shape in SHAPES]
+    assert reads["config"] == 1 and reads["plant/tf"] == 1 and max(reads.values()) == 1, reads
+    assert mine == [outcome(hydras, shape) for shape in SHAPES]
+
+
+def test_the_command_line_reads_each_config_file_once(monkeypatch, tmp_path, capsys):
+    """``python -m pipeline`` composes twice before its run starts (Hydra's run mode, then the run):
+    the second composition reads no file again."""
+    import collections
+    import signal
+
+    from hydra._internal.core_plugins.file_config_source import FileConfigSource
+    from hydra.core.global_hydra import GlobalHydra
+
+    from hydra_plugins.ddtune_launcher import _loader
+    from pipeline.__main__ import run
+
+    reads: collections.Counter[str] = collections.Counter()
+    own = FileConfigSource.load_config
+
+    def counted(self, config_path):
+        reads[config_path] += 1
+        return own(self, config_path)
+
+    monkeypatch.setattr(_loader, "_reads", collections.OrderedDict())
+    monkeypatch.setattr(FileConfigSource, "load_config", counted)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("sys.argv", ["pipeline", "plant=g1", "method=vrft", "data.duration=5", "plots=false",
+                                     "tracking.enabled=false"])
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        run()
+    finally:
+        GlobalHydra.instance().clear()
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    assert "\nverdict: " in capsys.readouterr().out  # (the run ran to its end)
+    assert reads["config"] == 1 and max(reads.values()) == 1, reads

@@ -16,10 +16,17 @@ for a key Hydra's composition itself reads or writes (``hydra.searchpath``, ``hy
 while the config files of the search path (name, size, modification time) and the config store are
 unchanged, so a config edited in the same process composes again.
 
-It builds on three of Hydra's own functions (``ConfigLoaderImpl.load_configuration``, its
-``_apply_overrides_to_config`` and ``get_overrides_dirname``), which is why ``hydra-core`` is
-pinned to 1.3.x; ``tests/test_config_cache.py`` compares every result and error with Hydra's own
-loader.
+A shape composed for the first time reads its files once per process too: Hydra's composition
+re-reads and re-parses every YAML file and config-store entry it names, for every composition
+(a third of its time). Here the repository a composition reads from hands out a copy of what an
+earlier composition over the same files read (:class:`_KeptReadsRepository`), keyed like the shapes.
+
+It builds on Hydra's own functions (``ConfigLoaderImpl.load_configuration``, its
+``_apply_overrides_to_config``, ``_parse_overrides_and_create_caching_repo`` and
+``_process_config_searchpath``, ``get_overrides_dirname``, ``CachingConfigRepository``, and the
+name ``hydra._internal.hydra.ConfigLoaderImpl`` for the command line: :func:`in_hydras_main`),
+which is why ``hydra-core`` is pinned to 1.3.x; ``tests/test_config_cache.py`` compares every
+result and error with Hydra's own loader.
 
 (The leading underscore keeps the module out of Hydra's plugin scan, which executes every other
 module of ``hydra_plugins`` again whenever it runs, as a launcher's worker does for each job: that
@@ -28,27 +35,31 @@ would empty the cache and redefine the class.)
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import importlib.util
 import os
 import sys
 import threading
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
+from hydra._internal.config_repository import CachingConfigRepository, IConfigRepository
+from hydra.core.config_search_path import ConfigSearchPath
 from hydra.core.config_store import ConfigStore
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override
 from hydra.core.utils import JobRuntime
 from hydra.errors import ConfigCompositionException
+from hydra.plugins.config_source import ConfigResult
 from hydra.types import RunMode
 from omegaconf import DictConfig, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
-__all__ = ["ShapeCachingConfigLoader"]
+__all__ = ["ShapeCachingConfigLoader", "in_hydras_main"]
 
 #: Keys that Hydra's composition reads or sets after the merge: a value for one composes from scratch.
 COMPOSED_BY_HYDRA = ("hydra.searchpath", "hydra.runtime", "hydra.job.env_copy", "hydra.job.env_set")
@@ -59,6 +70,9 @@ MAX_SHAPES = 64
 _shapes: OrderedDict[tuple[Any, ...], DictConfig] = OrderedDict()
 _lock = threading.Lock()  # (a launcher may compose from threads: joblib's threading backend)
 _own_search_path: set[tuple[Any, ...]] = set()  # (shapes whose config names a search path: composed from scratch)
+#: What the compositions over one set of sources (:meth:`ShapeCachingConfigLoader._sources`) have read:
+#: config path → the result as read (None: no such config), kept for as many sets of sources as shapes.
+_reads: OrderedDict[tuple[Any, ...], dict[str, ConfigResult | None]] = OrderedDict()
 
 
 class ShapeCachingConfigLoader(ConfigLoaderImpl):
@@ -114,6 +128,21 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
                 _shapes.popitem(last=False)
         return base
 
+    def _parse_overrides_and_create_caching_repo(self, config_name: str | None, overrides: list[str]
+                                                 ) -> tuple[list[Override], CachingConfigRepository]:
+        """Hydra's step that parses the overrides and opens the composition's repository (and reads the
+        primary config's search path), the repository handing out what earlier compositions read."""
+        parsed = OverridesParser.create().parse_overrides(overrides=overrides)
+        key = self._sources()
+        with _lock:
+            kept = _reads.setdefault(key, {})
+            _reads.move_to_end(key)
+            while len(_reads) > MAX_SHAPES:
+                _reads.popitem(last=False)
+        repo = _KeptReadsRepository(self.repository, kept)
+        self._process_config_searchpath(config_name, parsed, repo)
+        return parsed, repo
+
     def _split(self, parsed: Sequence[Override]) -> tuple[list[Override], list[Override]] | None:
         """(shape, values) as Hydra's defaults list tells them apart; None: compose from scratch."""
         shape, values = [], []
@@ -139,6 +168,58 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
                 out.append(_files(folder))
         out.append(_store(ConfigStore.instance().repo))
         return tuple(out)
+
+
+@contextlib.contextmanager
+def in_hydras_main() -> Iterator[None]:
+    """``@hydra.main`` composing through :class:`ShapeCachingConfigLoader` while the context lasts.
+
+    Hydra's command line builds its loader by name (``Hydra.create_main_hydra2``) and composes twice
+    before a run starts (for the run mode, then for the run); no hook of Hydra's comes before the
+    first. With this loader the second composition reads no file again."""
+    import hydra._internal.hydra as main_hydra
+
+    own = main_hydra.ConfigLoaderImpl
+    main_hydra.ConfigLoaderImpl = ShapeCachingConfigLoader  # type: ignore[misc]
+    try:
+        yield
+    finally:
+        main_hydra.ConfigLoaderImpl = own  # type: ignore[misc]
+
+
+class _KeptReadsRepository(CachingConfigRepository):
+    """Hydra's repository of one composition (each config read once, the same object each time it is
+    asked for), reading a config that an earlier composition over the same sources read as a copy of
+    what that one read. The configs a composition reads are its own: Hydra merges them into the
+    result without copying and then edits it, so the kept reads are never handed out themselves."""
+
+    def __init__(self, delegate: IConfigRepository, kept: dict[str, ConfigResult | None]) -> None:
+        # (Hydra's copies the delegate, which only a primary config's own search path changes:
+        # copied then, in initialize_sources)
+        self.delegate = delegate
+        self.cache: dict[str, ConfigResult | None] = {}
+        self._kept = kept
+        self._own_sources = False
+
+    def initialize_sources(self, config_search_path: ConfigSearchPath) -> None:
+        if not self._own_sources:
+            self.delegate, self._kept, self._own_sources = copy.deepcopy(self.delegate), {}, True
+        super().initialize_sources(config_search_path)
+
+    def load_config(self, config_path: str) -> ConfigResult | None:
+        key = f"config_path={config_path}"  # (Hydra's cache key)
+        if key not in self.cache:
+            with _lock:
+                read = config_path in self._kept
+                kept = self._kept.get(config_path)
+            if read:
+                self.cache[key] = copy.deepcopy(kept)
+            else:
+                result = self.delegate.load_config(config_path=config_path)
+                with _lock:
+                    self._kept[config_path] = copy.deepcopy(result)
+                self.cache[key] = result
+        return self.cache[key]
 
 
 def _derived(cfg: DictConfig, parsed: Sequence[Override]) -> None:
