@@ -18,8 +18,9 @@ os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 sys.dont_write_bytecode = False
 from pathlib import Path  # noqa: E402 - after the BLAS threads are set
 
-# The project's FMUs (plant=fmu_*) are built once per version of their sources into this cache,
-# shared by the suite's workers and sessions (the user's own cache is left alone).
+# The project's FMUs (plant=fmu_*) are built once per version of their sources into this cache, and
+# the composed configs kept (hydra_plugins/ddtune_launcher/_loader.py), shared by the suite's workers,
+# the processes they start and the next sessions (the user's own cache is left alone).
 os.environ.setdefault("DDTUNE_CACHE", str(Path(tempfile.gettempdir()) / f"ddtune-test-cache-{os.getuid()}"))
 
 import pytest  # noqa: E402 - after the BLAS threads are set

@@ -153,7 +153,7 @@ SHAPES = [["plant=g1"], ["plant=g2", "method=frit"], ["experiment=table1", "case
           ["plant=wood_berry", "controller=pi_diagonal"], ["plant=g1", "hydra/launcher=joblib"]]
 
 
-def test_new_shapes_read_each_file_once_and_compose_as_hydra_does(monkeypatch):
+def test_new_shapes_read_each_file_once_and_compose_as_hydra_does(monkeypatch, tmp_path):
     """A shape composed for the first time reads only the files no earlier composition read, and
     still composes exactly what Hydra's own loader composes."""
     import collections
@@ -169,6 +169,7 @@ def test_new_shapes_read_each_file_once_and_compose_as_hydra_does(monkeypatch):
         reads[config_path] += 1
         return own(self, config_path)
 
+    monkeypatch.setenv("DDTUNE_CACHE", str(tmp_path))  # (no shape kept by another process)
     monkeypatch.setattr(_loader, "_reads", collections.OrderedDict())
     monkeypatch.setattr(_loader, "_shapes", collections.OrderedDict())
     monkeypatch.setattr(FileConfigSource, "load_config", counted)
@@ -196,6 +197,7 @@ def test_the_command_line_reads_each_config_file_once(monkeypatch, tmp_path, cap
         reads[config_path] += 1
         return own(self, config_path)
 
+    monkeypatch.setenv("DDTUNE_CACHE", str(tmp_path / "cache"))  # (no shape kept by another process)
     monkeypatch.setattr(_loader, "_reads", collections.OrderedDict())
     monkeypatch.setattr(FileConfigSource, "load_config", counted)
     monkeypatch.chdir(tmp_path)
@@ -210,3 +212,65 @@ def test_the_command_line_reads_each_config_file_once(monkeypatch, tmp_path, cap
             signal.signal(s, h)
     assert "\nverdict: " in capsys.readouterr().out  # (the run ran to its end)
     assert reads["config"] == 1 and max(reads.values()) == 1, reads
+
+
+def _as_a_new_process(monkeypatch):
+    """This process's kept shapes and reads forgotten (what the next process starts with)."""
+    import collections
+
+    from hydra_plugins.ddtune_launcher import _loader
+
+    monkeypatch.setattr(_loader, "_reads", collections.OrderedDict())
+    monkeypatch.setattr(_loader, "_shapes", collections.OrderedDict())
+
+
+def _hydra_composes(monkeypatch) -> list[int]:
+    """A count of the compositions Hydra's own loader makes from here on."""
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+
+    calls = [0]
+    own = ConfigLoaderImpl._load_configuration_impl
+
+    def counted(self, *args, **kwargs):
+        calls[0] += 1
+        return own(self, *args, **kwargs)
+
+    monkeypatch.setattr(ConfigLoaderImpl, "_load_configuration_impl", counted)
+    return calls
+
+
+def test_a_shape_another_process_composed_is_read_from_the_cache(monkeypatch, tmp_path):
+    """The next process reads a kept shape instead of composing it, and gets what Hydra composes;
+    a damaged file is composed again and rewritten; beyond MAX_FILES the oldest files go."""
+    from hydra_plugins.ddtune_launcher import _loader
+
+    monkeypatch.setenv("DDTUNE_CACHE", str(tmp_path))
+    _as_a_new_process(monkeypatch)
+    overrides = ["plant=g2", "method=frit", "seed=4"]
+    first = outcome(lambda o: compose(o, return_hydra_config=True), overrides)
+    assert first == outcome(hydras, overrides)
+    (kept,) = (tmp_path / "configs").glob("*.pickle")
+    _as_a_new_process(monkeypatch)
+    calls = _hydra_composes(monkeypatch)
+    again = outcome(lambda o: compose(o, return_hydra_config=True), ["plant=g2", "method=frit", "seed=5"])
+    assert calls == [0] and again == first.replace("'seed': 4", "'seed': 5").replace("seed=4", "seed=5")
+
+    kept.write_bytes(kept.read_bytes()[:100])  # (a write cut short by a full disk, say)
+    _as_a_new_process(monkeypatch)
+    assert outcome(lambda o: compose(o, return_hydra_config=True), overrides) == first and calls == [1]
+    _as_a_new_process(monkeypatch)
+    assert outcome(lambda o: compose(o, return_hydra_config=True), overrides) == first and calls == [1]
+
+    monkeypatch.setattr(_loader, "MAX_FILES", 2)
+    for shape in (["plant=g3"], ["plant=g4"], ["plant=g5"]):
+        compose(shape)
+    assert len(list((tmp_path / "configs").glob("*"))) == 2
+
+
+def test_a_cache_folder_that_cannot_be_written_only_means_composing(monkeypatch, tmp_path):
+    blocked = tmp_path / "not-a-folder"
+    blocked.write_text("")
+    monkeypatch.setenv("DDTUNE_CACHE", str(blocked))
+    _as_a_new_process(monkeypatch)
+    overrides = ["plant=g6", "seed=1"]
+    assert outcome(lambda o: compose(o, return_hydra_config=True), overrides) == outcome(hydras, overrides)

@@ -6,7 +6,7 @@ most of an in-process test). What the group choices compose does not depend on t
 beside them: Hydra applies those afterwards, to the merged config, one by one
 (``ConfigLoaderImpl._apply_overrides_to_config``). So this loader composes a *shape* (the config
 name, the run mode and the overrides that are not plain values, as Hydra tells them apart) once, and
-for a job of that shape applies the job's values to a deep copy with the function Hydra uses, then
+for a job of that shape applies the job's values to a copy (unpickled) with the function Hydra uses, then
 sets what Hydra's composition derives from all the overrides: the override lists,
 ``hydra.job.override_dirname``, the working folder and the copied environment.
 
@@ -20,6 +20,13 @@ A shape composed for the first time reads its files once per process too: Hydra'
 re-reads and re-parses every YAML file and config-store entry it names, for every composition
 (a third of its time). Here the repository a composition reads from hands out a copy of what an
 earlier composition over the same files read (:class:`_KeptReadsRepository`), keyed like the shapes.
+
+And a shape composed by one process is kept for the next ones (a run's command line, each worker of
+a sweep, the emulator): pickled, one file per shape in ``$DDTUNE_CACHE/configs`` (default
+``~/.cache/ddtune/configs``, at most :data:`MAX_FILES` files), named by a hash of everything its
+composition depends on (the key above, with the versions of Python, Hydra and OmegaConf). A file
+that cannot be read or unpickled is composed again and rewritten; a folder that cannot be written
+only means composing each time.
 
 It builds on Hydra's own functions (``ConfigLoaderImpl.load_configuration``, its
 ``_apply_overrides_to_config``, ``_parse_overrides_and_create_caching_repo`` and
@@ -37,8 +44,10 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
 import importlib.util
 import os
+import pickle
 import sys
 import threading
 from collections import OrderedDict
@@ -66,13 +75,16 @@ COMPOSED_BY_HYDRA = ("hydra.searchpath", "hydra.runtime", "hydra.job.env_copy", 
 
 #: Shapes kept per process (the least recently used are dropped beyond this).
 MAX_SHAPES = 64
+#: Shapes kept on disk (the least recently written are deleted beyond this).
+MAX_FILES = 256
 
-_shapes: OrderedDict[tuple[Any, ...], DictConfig] = OrderedDict()
+#: Each shape's composition, pickled: a job gets it unpickled, its own copy (a sixth of a deep copy's time).
+_shapes: OrderedDict[tuple[Any, ...], bytes] = OrderedDict()
 _lock = threading.Lock()  # (a launcher may compose from threads: joblib's threading backend)
 _own_search_path: set[tuple[Any, ...]] = set()  # (shapes whose config names a search path: composed from scratch)
 #: What the compositions over one set of sources (:meth:`ShapeCachingConfigLoader._sources`) have read:
-#: config path → the result as read (None: no such config), kept for as many sets of sources as shapes.
-_reads: OrderedDict[tuple[Any, ...], dict[str, ConfigResult | None]] = OrderedDict()
+#: config path → the result as read, pickled (None: no such config), kept for as many sets of sources as shapes.
+_reads: OrderedDict[tuple[Any, ...], dict[str, bytes]] = OrderedDict()
 
 
 class ShapeCachingConfigLoader(ConfigLoaderImpl):
@@ -96,7 +108,7 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
         if split is None or base is None:
             return super().load_configuration(config_name, overrides, run_mode, from_shell, validate_sweep_overrides)
         values = split[1]
-        cfg = copy.deepcopy(base)
+        cfg = pickle.loads(base)  # (a pickle this module wrote)
         try:
             ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
         except OmegaConfBaseException as err:  # (as Hydra's load_configuration reports it)
@@ -105,8 +117,9 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
         return cfg
 
     def _shape(self, config_name: str | None, shape: Sequence[Override], run_mode: RunMode, from_shell: bool,
-               validate_sweep_overrides: bool) -> DictConfig | None:
-        """What ``shape`` composes, kept per process; None for a config that names its own search path."""
+               validate_sweep_overrides: bool) -> bytes | None:
+        """What ``shape`` composes, pickled and kept per process; None for a config that names its own
+        search path."""
         key = (self._sources(), config_name, run_mode, _job_name(), tuple(o.input_line for o in shape))
         with _lock:
             if key in _own_search_path:
@@ -115,17 +128,23 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
             if base is not None:
                 _shapes.move_to_end(key)
                 return base
-        base = super().load_configuration(config_name, [o.input_line for o in shape], run_mode, from_shell,
-                                          validate_sweep_overrides)
+        base = _read_kept(key)
+        if base is not None:
+            with _lock:
+                _shapes[key] = base
+            return base
+        composed = super().load_configuration(config_name, [o.input_line for o in shape], run_mode, from_shell,
+                                              validate_sweep_overrides)
         with _lock:
-            if base.hydra.searchpath:  # (its groups are not known to this loader's repository)
+            if composed.hydra.searchpath:  # (its groups are not known to this loader's repository)
                 if len(_own_search_path) >= MAX_SHAPES:
                     _own_search_path.clear()
                 _own_search_path.add(key)
                 return None
-            _shapes[key] = base
+            base = _shapes[key] = pickle.dumps(composed, protocol=pickle.HIGHEST_PROTOCOL)
             while len(_shapes) > MAX_SHAPES:
                 _shapes.popitem(last=False)
+        _write_kept(key, base)
         return base
 
     def _parse_overrides_and_create_caching_repo(self, config_name: str | None, overrides: list[str]
@@ -193,7 +212,7 @@ class _KeptReadsRepository(CachingConfigRepository):
     what that one read. The configs a composition reads are its own: Hydra merges them into the
     result without copying and then edits it, so the kept reads are never handed out themselves."""
 
-    def __init__(self, delegate: IConfigRepository, kept: dict[str, ConfigResult | None]) -> None:
+    def __init__(self, delegate: IConfigRepository, kept: dict[str, bytes]) -> None:
         # (Hydra's copies the delegate, which only a primary config's own search path changes:
         # copied then, in initialize_sources)
         self.delegate = delegate
@@ -210,14 +229,13 @@ class _KeptReadsRepository(CachingConfigRepository):
         key = f"config_path={config_path}"  # (Hydra's cache key)
         if key not in self.cache:
             with _lock:
-                read = config_path in self._kept
                 kept = self._kept.get(config_path)
-            if read:
-                self.cache[key] = copy.deepcopy(kept)
+            if kept is not None:
+                self.cache[key] = pickle.loads(kept)
             else:
                 result = self.delegate.load_config(config_path=config_path)
                 with _lock:
-                    self._kept[config_path] = copy.deepcopy(result)
+                    self._kept[config_path] = pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL)
                 self.cache[key] = result
         return self.cache[key]
 
@@ -237,6 +255,50 @@ def _derived(cfg: DictConfig, parsed: Sequence[Override]) -> None:
                                                     exclude_keys=dirname.exclude_keys)
 
 
+def cache_folder() -> Path:
+    """Where shapes are kept between processes: ``$DDTUNE_CACHE/configs``, else ``~/.cache/ddtune/configs``."""
+    return Path(os.environ.get("DDTUNE_CACHE") or Path.home() / ".cache" / "ddtune") / "configs"
+
+
+def _kept_file(key: tuple[Any, ...]) -> Path:
+    """The file of a shape: a hash of its key, the versions of Python, Hydra and OmegaConf, and the
+    config store's nodes pickled (their types too, which the key's reprs do not show: another
+    version of a plugin's schema is another file)."""
+    import hydra
+    import omegaconf
+
+    digest = hashlib.sha256(repr((key, sys.version, hydra.__version__, omegaconf.__version__)).encode())
+    digest.update(pickle.dumps([node for _, node in _store_nodes(ConfigStore.instance().repo)], protocol=4))
+    return cache_folder() / f"{digest.hexdigest()[:32]}.pickle"
+
+
+def _read_kept(key: tuple[Any, ...]) -> bytes | None:
+    """A shape another process composed (its pickle, checked to load), or None."""
+    try:
+        data = _kept_file(key).read_bytes()
+        pickle.loads(data)  # (the user's own cache, written by this module)
+    except Exception:  # noqa: BLE001 - missing, unreadable or damaged: composed again
+        return None
+    return data
+
+
+def _write_kept(key: tuple[Any, ...], data: bytes) -> None:
+    """Keep a shape for other processes: written to a temporary name and renamed (complete or absent);
+    the oldest files beyond :data:`MAX_FILES` deleted. A folder that cannot be written is left alone."""
+    path = _kept_file(key)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+        files = sorted(path.parent.glob("*.pickle"), key=lambda f: f.stat().st_mtime_ns)
+        for old in files[:max(0, len(files) - MAX_FILES)]:
+            old.unlink(missing_ok=True)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+
+
 def _folder(path: str) -> Path | None:
     """The folder of a search path's element (``file://``, a bare path or ``pkg://``; None for the
     config store's ``structured://``)."""
@@ -249,7 +311,7 @@ def _folder(path: str) -> Path | None:
         return Path(locations[0]) if locations else None
     if not path or ("://" in path and not path.startswith("file://")):
         return None
-    return Path(path.removeprefix("file://"))
+    return Path(path.removeprefix("file://")).absolute()  # (a relative one: from the process's folder)
 
 
 def _files(folder: Path) -> tuple[tuple[str, int, int], ...]:
@@ -264,16 +326,21 @@ def _files(folder: Path) -> tuple[tuple[str, int, int], ...]:
     return tuple(sorted(out))
 
 
-def _store(node: dict[str, Any], prefix: str = "") -> tuple[tuple[str, str], ...]:
+def _store(node: dict[str, Any]) -> tuple[tuple[str, str], ...]:
     """The config store's entries by content (a launcher's worker receives a new copy of the store with
     each job)."""
-    out: list[tuple[str, str]] = []
+    return tuple(sorted((name, repr(value)) for name, value in _store_nodes(node)))
+
+
+def _store_nodes(node: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """The config store's entries (path, ConfigNode), in path order."""
+    out: list[tuple[str, Any]] = []
     for name, value in node.items():
         if isinstance(value, dict):
-            out.extend(_store(value, f"{prefix}{name}/"))
+            out.extend(_store_nodes(value, f"{prefix}{name}/"))
         else:
-            out.append((f"{prefix}{name}", repr(value)))
-    return tuple(sorted(out))
+            out.append((f"{prefix}{name}", value))
+    return sorted(out, key=lambda item: item[0])
 
 
 def _job_name() -> str | None:
