@@ -274,3 +274,22 @@ def test_a_cache_folder_that_cannot_be_written_only_means_composing(monkeypatch,
     _as_a_new_process(monkeypatch)
     overrides = ["plant=g6", "seed=1"]
     assert outcome(lambda o: compose(o, return_hydra_config=True), overrides) == outcome(hydras, overrides)
+def test_a_config_composed_before_hydras_plugin_scan_is_kept(monkeypatch):
+    """Hydra's plugin scan (a launcher's worker runs it for each job) executes the plugins' modules
+    again and so defines their classes anew: a config composed before it refers to classes its
+    modules no longer hold, which plain pickle refuses. The loader pickles it by the classes'
+    current definitions, and it comes back the same."""
+    import pickle
+
+    from hydra.core.plugins import Plugins
+
+    import hydra_plugins
+    from hydra_plugins.ddtune_launcher._loader import _pickled
+
+    before = compose(["plant=g3", "hydra/launcher=joblib", "seed=2"], return_hydra_config=True)
+    Plugins._scan_all_plugins([hydra_plugins])
+    with pytest.raises(pickle.PicklingError):
+        pickle.dumps(before)  # (the hazard)
+    kept = pickle.loads(_pickled(before))
+    assert repr(OmegaConf.to_container(kept, resolve=False)) == repr(OmegaConf.to_container(before, resolve=False))
+    pickle.dumps(kept)  # (and it pickles as a launcher sends it)

@@ -186,12 +186,12 @@ def test_report_table_from_mlflow(run):
         table(df, stat="mode")
 
 
-@pytest.mark.cli
-@pytest.mark.slow  # (the default suite runs a joblib sweep through a tracking server: tests/test_cluster.py)
+@pytest.mark.cli  # (the default suite's one sweep on joblib's worker processes, the pipeline's launcher)
 def test_cli_sweep_joblib_logs_every_job_nested(tmp_path):
     """A 3-job sweep on 2 joblib workers: all jobs logged, nested under one parent, report reads them."""
     res = cli("pipeline", "-m", "plant=g1,g2,g3", "method=vrft", "data.duration=10", "hydra/launcher=joblib",
-              "hydra.launcher.n_jobs=2", "plant.seed=${hydra:job.num}", "plant.noise_std=0.001", cwd=tmp_path)
+              "hydra.launcher.n_jobs=2", "plant.seed=${hydra:job.num}", "plant.noise_std=0.001", "plots=false",
+              cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     summaries = sorted(tmp_path.glob("outputs/multirun/*/*/*/summary.json"))
     assert len(summaries) == 3

@@ -4,6 +4,7 @@ descriptions and provenance (the browser itself: tests/test_browser.py)."""
 from __future__ import annotations
 
 import itertools
+import json
 import os
 
 import pytest
@@ -104,6 +105,28 @@ def test_a_run_carries_names_params_metrics_description_provenance_and_its_data(
     (dataset,) = mr.inputs.dataset_inputs
     assert dataset.dataset.name == "step data" and len(dataset.dataset.digest) >= 8
     assert dataset.dataset.source_type == "local" or "experiment.csv" in dataset.dataset.source
+    assert json.loads(dataset.dataset.schema) == {"mlflow_colspec": [
+        {"type": "double", "name": c, "required": True} for c in pd.read_csv(out / "experiment.csv").columns]}
+
+
+def test_the_datasets_schema_is_the_one_mlflow_infers():
+    """The run's dataset carries the schema MLflow's own inference gives (types, missing values),
+    computed without its value-by-value test."""
+    import warnings
+
+    import numpy as np
+    import pandas as pd
+    from mlflow.types.utils import _infer_schema
+
+    from pipeline.tracking.tracker import frame_schema
+
+    frame = pd.DataFrame({"t": np.arange(5) * 0.1, "run": np.arange(5), "y": [0.0, 1.0, np.nan, 1.0, 1.0],
+                          "note": ["a", None, "b", "c", "d"], "ok": [True] * 5})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (MLflow's hint on integer columns)
+        assert frame_schema(frame).to_dict() == _infer_schema(frame).to_dict()
+        assert [c["required"] for c in frame_schema(frame).to_dict()] == [True, True, False, False, True]
+    assert frame_schema(frame.iloc[:0]) is None
 
 
 def test_vtiger_runs_have_a_tracking_error_and_their_own_criterion(run):

@@ -45,7 +45,9 @@ from __future__ import annotations
 import contextlib
 import copy
 import hashlib
+import importlib
 import importlib.util
+import io
 import os
 import pickle
 import sys
@@ -78,8 +80,9 @@ MAX_SHAPES = 64
 #: Shapes kept on disk (the least recently written are deleted beyond this).
 MAX_FILES = 256
 
-#: Each shape's composition, pickled: a job gets it unpickled, its own copy (a sixth of a deep copy's time).
-_shapes: OrderedDict[tuple[Any, ...], bytes] = OrderedDict()
+#: Each shape's composition, pickled: a job gets it unpickled, its own copy (a sixth of a deep copy's time;
+#: a config that does not pickle is kept as it is, and deep-copied).
+_shapes: OrderedDict[tuple[Any, ...], bytes | DictConfig] = OrderedDict()
 _lock = threading.Lock()  # (a launcher may compose from threads: joblib's threading backend)
 _own_search_path: set[tuple[Any, ...]] = set()  # (shapes whose config names a search path: composed from scratch)
 #: What the compositions over one set of sources (:meth:`ShapeCachingConfigLoader._sources`) have read:
@@ -108,7 +111,7 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
         if split is None or base is None:
             return super().load_configuration(config_name, overrides, run_mode, from_shell, validate_sweep_overrides)
         values = split[1]
-        cfg = pickle.loads(base)  # (a pickle this module wrote)
+        cfg = pickle.loads(base) if isinstance(base, bytes) else copy.deepcopy(base)  # (a pickle this module wrote)
         try:
             ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
         except OmegaConfBaseException as err:  # (as Hydra's load_configuration reports it)
@@ -117,7 +120,7 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
         return cfg
 
     def _shape(self, config_name: str | None, shape: Sequence[Override], run_mode: RunMode, from_shell: bool,
-               validate_sweep_overrides: bool) -> bytes | None:
+               validate_sweep_overrides: bool) -> bytes | DictConfig | None:
         """What ``shape`` composes, pickled and kept per process; None for a config that names its own
         search path."""
         key = (self._sources(), config_name, run_mode, _job_name(), tuple(o.input_line for o in shape))
@@ -141,10 +144,11 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
                     _own_search_path.clear()
                 _own_search_path.add(key)
                 return None
-            base = _shapes[key] = pickle.dumps(composed, protocol=pickle.HIGHEST_PROTOCOL)
+            base = _shapes[key] = _pickled(composed) or composed
             while len(_shapes) > MAX_SHAPES:
                 _shapes.popitem(last=False)
-        _write_kept(key, base)
+        if isinstance(base, bytes):
+            _write_kept(key, base)
         return base
 
     def _parse_overrides_and_create_caching_repo(self, config_name: str | None, overrides: list[str]
@@ -234,8 +238,10 @@ class _KeptReadsRepository(CachingConfigRepository):
                 self.cache[key] = pickle.loads(kept)
             else:
                 result = self.delegate.load_config(config_path=config_path)
-                with _lock:
-                    self._kept[config_path] = pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL)
+                pickled = _pickled(result)
+                if pickled is not None:
+                    with _lock:
+                        self._kept[config_path] = pickled
                 self.cache[key] = result
         return self.cache[key]
 
@@ -260,22 +266,55 @@ def cache_folder() -> Path:
     return Path(os.environ.get("DDTUNE_CACHE") or Path.home() / ".cache" / "ddtune") / "configs"
 
 
-def _kept_file(key: tuple[Any, ...]) -> Path:
+class _Pickler(pickle.Pickler):
+    """A pickler that refers to a class by its module's current definition of it. Hydra's plugin scan
+    executes the plugins' modules again (a launcher's worker does for every job), which defines
+    their classes anew: a config composed before refers to a class its module no longer holds, and
+    pickle refuses that class. The class of the same module and name is the same definition."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        if isinstance(obj, type):
+            module = sys.modules.get(obj.__module__)
+            current = getattr(module, obj.__qualname__, None) if module is not None else None
+            if current is not obj and isinstance(current, type) and current.__qualname__ == obj.__qualname__:
+                return _class, (obj.__module__, obj.__qualname__)
+        return NotImplemented
+
+
+def _class(module: str, name: str) -> type:
+    return getattr(importlib.import_module(module), name)
+
+
+def _pickled(obj: Any) -> bytes | None:
+    """``obj`` pickled (:class:`_Pickler`), or None where it does not pickle."""
+    out = io.BytesIO()
+    try:
+        _Pickler(out, protocol=pickle.HIGHEST_PROTOCOL).dump(obj)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return None
+    return out.getvalue()
+
+
+def _kept_file(key: tuple[Any, ...]) -> Path | None:
     """The file of a shape: a hash of its key, the versions of Python, Hydra and OmegaConf, and the
     config store's nodes pickled (their types too, which the key's reprs do not show: another
     version of a plugin's schema is another file)."""
     import hydra
     import omegaconf
 
+    store = _pickled([node for _, node in _store_nodes(ConfigStore.instance().repo)])
+    if store is None:
+        return None
     digest = hashlib.sha256(repr((key, sys.version, hydra.__version__, omegaconf.__version__)).encode())
-    digest.update(pickle.dumps([node for _, node in _store_nodes(ConfigStore.instance().repo)], protocol=4))
+    digest.update(store)
     return cache_folder() / f"{digest.hexdigest()[:32]}.pickle"
 
 
 def _read_kept(key: tuple[Any, ...]) -> bytes | None:
     """A shape another process composed (its pickle, checked to load), or None."""
+    path = _kept_file(key)
     try:
-        data = _kept_file(key).read_bytes()
+        data = path.read_bytes()  # type: ignore[union-attr]
         pickle.loads(data)  # (the user's own cache, written by this module)
     except Exception:  # noqa: BLE001 - missing, unreadable or damaged: composed again
         return None
@@ -286,6 +325,8 @@ def _write_kept(key: tuple[Any, ...], data: bytes) -> None:
     """Keep a shape for other processes: written to a temporary name and renamed (complete or absent);
     the oldest files beyond :data:`MAX_FILES` deleted. A folder that cannot be written is left alone."""
     path = _kept_file(key)
+    if path is None:
+        return
     tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -78,6 +78,9 @@ class Tracker:
         with warnings.catch_warnings():  # (MLflow's hints on integer columns and on the source's kind)
             warnings.simplefilter("ignore")
             dataset = mlflow.data.from_pandas(frame, source=str(csv.resolve()), name=f"{name or 'experiment'} data")
+            schema = frame_schema(frame)
+            if schema is not None:  # (the dataset's cached schema, set before MLflow infers it value by value)
+                dataset.__dict__["schema"] = schema
             entity = dataset._to_mlflow_entity()
         # (jobs that share their data, a seed study's, log the same dataset at once: the one whose
         # insert loses the race finds the winner's row when it tries again)
@@ -128,6 +131,20 @@ class Tracker:
     def finish(self, ok: bool, status: str | None = None) -> None:
         self.flush()
         _retry(lambda: self.client.set_terminated(self.run_id, status=status or ("FINISHED" if ok else "FAILED")))
+
+
+def frame_schema(frame: pd.DataFrame) -> Any:
+    """The schema MLflow infers for ``frame`` (``mlflow.types.Schema``), without testing each value in
+    Python as its inference does for a column's missing values (13 ms for a 2000-sample record,
+    seconds for a long one): the column types as MLflow infers them from the first row, whether a
+    column misses a value as pandas tells. None for an empty frame (MLflow's inference then)."""
+    from mlflow.types import ColSpec, Schema
+    from mlflow.types.utils import _infer_schema
+
+    if frame.empty:
+        return None
+    types = _infer_schema(frame.head(1))
+    return Schema([ColSpec(c.type, c.name, required=not bool(frame[c.name].isna().any())) for c in types.inputs])
 
 
 def _chunks(items: list, size: int) -> list[list]:
