@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 from scipy import optimize, signal
-from scipy.linalg import LinAlgError, cho_factor, cho_solve, solve_toeplitz
+from scipy.linalg import lapack, solve_toeplitz
 
 from methods.core.analysis import schur_stable
 from methods.core.errors import DataError
@@ -106,13 +106,14 @@ def _start(u: np.ndarray, y: np.ndarray, n: int, d: int, iterations: int = 8,
     """Steiglitz–McBride: ARX least squares on data filtered by 1/F of the previous fit (from
     ``theta``, an earlier call's result on the same data: its iterations continue exactly)."""
     ud = np.concatenate([np.zeros(d), u[: u.size - d]])
+    both = np.vstack([ud, y])
     f = np.array([1.0]) if theta is None else np.concatenate([[1.0], theta[n:]])
     theta = np.zeros(2 * n) if theta is None else theta.copy()
     m = u.size - n
     phi = np.empty((m, 2 * n))
     for _ in range(iterations):
         # (1/F = 1 in the first iteration; u and y through one filter call)
-        uf, yf = (ud, y) if f.size == 1 else signal.lfilter([1.0], f, np.vstack([ud, y]))
+        uf, yf = (ud, y) if f.size == 1 else signal.lfilter([1.0], f, both)
         for i in range(n):
             phi[:, i] = uf[n - i: n - i + m]
             phi[:, n + i] = -yf[n - i - 1: n - i - 1 + m]
@@ -129,15 +130,15 @@ def _least_squares(phi: np.ndarray, target: np.ndarray) -> np.ndarray:
     """argmin ‖Φθ − target‖ by the normal equations' Cholesky factor (a few columns, thousands of
     rows: a quarter of an SVD's time), by the SVD where ΦᵀΦ is not safely positive definite (the
     factor's diagonal spread, a lower bound of √cond(ΦᵀΦ), beyond 1e5: noise-free data)."""
-    gram = phi.T @ phi
-    try:
-        factor = cho_factor(gram, check_finite=False)
-    except LinAlgError:
+    # (LAPACK's potrf and potrs called as cho_factor and cho_solve call them, without their checks:
+    # the same numbers, in half the time of a call this small)
+    factor, info = lapack.dpotrf(phi.T @ phi, lower=0, clean=0, overwrite_a=1)
+    if info != 0:
         return np.linalg.lstsq(phi, target, rcond=None)[0]
-    diag = np.abs(np.diag(factor[0]))
+    diag = np.abs(np.diag(factor))
     if not diag.min() > 1e-5 * diag.max():
         return np.linalg.lstsq(phi, target, rcond=None)[0]
-    return cho_solve(factor, phi.T @ target, check_finite=False)
+    return lapack.dpotrs(factor, phi.T @ target, lower=0)[0]
 
 
 def _fit(u: np.ndarray, y: np.ndarray, n: int, d: int) -> tuple[np.ndarray, np.ndarray]:
