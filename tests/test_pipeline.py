@@ -187,7 +187,7 @@ def test_report_table_from_mlflow(run):
 
 
 @pytest.mark.cli  # (the default suite's one sweep on joblib's worker processes, the pipeline's launcher)
-def test_cli_sweep_joblib_logs_every_job_nested(tmp_path):
+def test_cli_sweep_joblib_logs_every_job_nested(tmp_path, monkeypatch, capsys):
     """A 3-job sweep on 2 joblib workers: all jobs logged, nested under one parent, report reads them."""
     res = cli("pipeline", "-m", "plant=g1,g2,g3", "method=vrft", "data.duration=10", "hydra/launcher=joblib",
               "hydra.launcher.n_jobs=2", "plant.seed=${hydra:job.num}", "plant.noise_std=0.001", "plots=false",
@@ -207,9 +207,12 @@ def test_cli_sweep_joblib_logs_every_job_nested(tmp_path):
     assert all(r.info.status == "FINISHED" for r in runs)
     # an interpolation in an override is resolved in each job, not in the launching process
     assert sorted(r.data.params["plant.seed"] for r in runs) == ["0", "1", "2"]
-    rep = cli("pipeline.tools.report", "--sweep", "latest", "--by", "plant", cwd=tmp_path)
-    assert rep.returncode == 0, rep.stderr
-    rows = [line for line in rep.stdout.splitlines() if line.startswith("|")][2:]
+    from pipeline.tools.report import main  # (ddtune-report's code, in this process)
+
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert main(["--sweep", "latest", "--by", "plant"]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("|")][2:]
     assert [line.split("|")[1].strip() for line in rows] == ["g1", "g2", "g3"]
 
 
