@@ -293,3 +293,21 @@ def test_a_config_composed_before_hydras_plugin_scan_is_kept(monkeypatch):
     kept = pickle.loads(_pickled(before))
     assert repr(OmegaConf.to_container(kept, resolve=False)) == repr(OmegaConf.to_container(before, resolve=False))
     pickle.dumps(kept)  # (and it pickles as a launcher sends it)
+
+
+def test_a_kept_shape_of_another_user_is_composed_over(monkeypatch, tmp_path):
+    """Unpickling runs code: a kept file the user does not own (another user's, planted in a shared
+    folder) is never read; the shape is composed and its file written anew."""
+    import os
+
+    if os.getuid() != 0:
+        pytest.skip("giving a file to another user needs root")
+    monkeypatch.setenv("DDTUNE_CACHE", str(tmp_path))
+    _as_a_new_process(monkeypatch)
+    compose(["plant=g7"])
+    (kept,) = (tmp_path / "configs").glob("*.pickle")
+    os.chown(kept, 12345, -1)
+    _as_a_new_process(monkeypatch)
+    calls = _hydra_composes(monkeypatch)
+    compose(["plant=g7"])
+    assert calls == [1] and kept.stat().st_uid == 0

@@ -311,11 +311,17 @@ def _kept_file(key: tuple[Any, ...]) -> Path | None:
 
 
 def _read_kept(key: tuple[Any, ...]) -> bytes | None:
-    """A shape another process composed (its pickle, checked to load), or None."""
+    """A shape another process composed (its pickle, checked to load), or None. Only a file of the
+    user's own is read (unpickling runs code: a file someone else put there is composed over)."""
     path = _kept_file(key)
+    if path is None:
+        return None
     try:
-        data = path.read_bytes()  # type: ignore[union-attr]
-        pickle.loads(data)  # (the user's own cache, written by this module)
+        with open(path, "rb") as f:
+            if os.fstat(f.fileno()).st_uid != os.getuid():
+                return None
+            data = f.read()
+        pickle.loads(data)
     except Exception:  # noqa: BLE001 - missing, unreadable or damaged: composed again
         return None
     return data
