@@ -406,8 +406,11 @@ def test_a_misspelt_key_or_option_names_the_closest_in_one_line(monkeypatch, cap
 
 @pytest.mark.cli
 def test_cli_sweep_with_a_failing_job_exits_nonzero_and_keeps_the_others(tmp_path):
-    """A bad value in one job (also one the schema refuses, seed=abc): that job fails alone, nothing stays RUNNING."""
-    res = cli("pipeline", "-m", "plant=g1", "method=vrft", "seed=0,abc", "data.duration=3", "plots=false", cwd=tmp_path)
+    """A bad value in one job (also one the schema refuses, seed=abc): that job fails alone, nothing
+    stays RUNNING. On joblib's worker processes, the pipeline's launcher (the default suite's one
+    sweep on them)."""
+    res = cli("pipeline", "-m", "plant=g1", "method=vrft", "seed=0,abc", "data.duration=3", "plots=false",
+              "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", cwd=tmp_path)
     assert res.returncode == 1 and "Traceback" not in res.stderr
     assert "seed: must be a whole number >= 0, got 'abc'" in res.stderr
     assert "1 job(s) of the sweep failed" in res.stderr

@@ -186,7 +186,8 @@ def test_report_table_from_mlflow(run):
         table(df, stat="mode")
 
 
-@pytest.mark.cli  # (the default suite's one sweep on joblib's worker processes, the pipeline's launcher)
+@pytest.mark.cli
+@pytest.mark.slow  # (the default suite's sweep on joblib's workers: tests/test_bad_input.py, a job failing)
 def test_cli_sweep_joblib_logs_every_job_nested(tmp_path, monkeypatch, capsys):
     """A 3-job sweep on 2 joblib workers: all jobs logged, nested under one parent, report reads them."""
     res = cli("pipeline", "-m", "plant=g1,g2,g3", "method=vrft", "data.duration=10", "hydra/launcher=joblib",
