@@ -5,6 +5,7 @@ executor (joblib: tests/test_browser.py), all logging through one MLflow trackin
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import secrets
@@ -20,8 +21,11 @@ from helpers import check_sweep, children, cli, free_port, wait_for
 pytestmark = [pytest.mark.cluster, pytest.mark.cli]
 #: Every test of the session's tracking server runs on one xdist worker (one server, one Ray head).
 ON_RAY = pytest.mark.xdist_group("server")
-pytest.importorskip("ray")
-pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+# (installed, not imported: the launches run in their own processes, and Ray's import is 0.3 s of each
+# worker's collection)
+for _name in ("ray", "hydra_plugins.hydra_submitit_launcher"):
+    if importlib.util.find_spec(_name) is None:
+        pytest.skip(f"{_name} is not installed (the ray and slurm extras)", allow_module_level=True)
 
 #: An 8-job seed study, as small as a VRFT job gets (more jobs than workers: Ray reuses them).
 SWEEP = ("-m", "plant=g1", "method=vrft", "data.duration=5", "plots=false", "seed=range(8)")
