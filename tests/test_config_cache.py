@@ -274,6 +274,21 @@ def test_a_cache_folder_that_cannot_be_written_only_means_composing(monkeypatch,
     _as_a_new_process(monkeypatch)
     overrides = ["plant=g6", "seed=1"]
     assert outcome(lambda o: compose(o, return_hydra_config=True), overrides) == outcome(hydras, overrides)
+
+
+def test_a_user_without_a_home_folder_composes(monkeypatch):
+    """No $DDTUNE_CACHE and no home folder (a container's user without one): nothing is kept on disk,
+    and the config composes as Hydra's own loader composes it."""
+    from pathlib import Path
+
+    def nowhere():
+        raise RuntimeError("Could not determine home directory.")
+
+    monkeypatch.delenv("DDTUNE_CACHE", raising=False)
+    monkeypatch.setattr(Path, "home", staticmethod(nowhere))
+    _as_a_new_process(monkeypatch)
+    overrides = ["plant=g8", "seed=1"]
+    assert outcome(lambda o: compose(o, return_hydra_config=True), overrides) == outcome(hydras, overrides)
 def test_a_config_composed_before_hydras_plugin_scan_is_kept(monkeypatch):
     """Hydra's plugin scan (a launcher's worker runs it for each job) executes the plugins' modules
     again and so defines their classes anew: a config composed before it refers to classes its

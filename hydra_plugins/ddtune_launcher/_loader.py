@@ -307,7 +307,11 @@ def _kept_file(key: tuple[Any, ...]) -> Path | None:
         return None
     digest = hashlib.sha256(repr((key, sys.version, hydra.__version__, omegaconf.__version__)).encode())
     digest.update(store)
-    return cache_folder() / f"{digest.hexdigest()[:32]}.pickle"
+    try:
+        folder = cache_folder()
+    except RuntimeError:  # (no home folder to keep them in: a container's user without one, say)
+        return None
+    return folder / f"{digest.hexdigest()[:32]}.pickle"
 
 
 def _read_kept(key: tuple[Any, ...]) -> bytes | None:
