@@ -1,5 +1,5 @@
 """The MLflow UI as a user sees it, in a real browser: a small sweep (one process: Hydra's basic
-launcher; joblib's is tested in tests/test_pipeline.py) into the
+launcher; joblib's is tested in tests/test_bad_input.py) into the
 session's fresh tracking server on 127.0.0.1 (``ddtune-server``, which serves the UI as
 ``mlflow ui`` does), and Playwright driving the system's Chromium (headless; no downloaded browser).
 Screenshots go to ``$DDTUNE_TEST_ARTIFACTS`` (default ``outputs/test-artifacts/browser``)."""

@@ -1,5 +1,5 @@
 """Sweeps beyond one process: a Ray cluster (a head started here on 127.0.0.1) and submitit's local
-executor (joblib: tests/test_browser.py), all logging through one MLflow tracking server
+executor (joblib's workers: tests/test_bad_input.py), all logging through one MLflow tracking server
 (``ddtune-server`` on 127.0.0.1, the session's ``tracking_server``). Marked ``cluster``
 (CI runs them; ``-m "not slow and not cluster"`` skips them)."""
 

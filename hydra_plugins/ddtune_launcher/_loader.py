@@ -1,4 +1,4 @@
-"""Hydra's config loader, composing each shape of job once per process.
+"""Hydra's config loader, composing each shape of job once per process (and keeping it for the next ones).
 
 Hydra composes every job from nothing: the defaults tree, each YAML file it names, each merged in
 turn (about 0.12 s for the pipeline's config, most of a small job's set-up in a sweep's worker and
@@ -131,7 +131,8 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
             if base is not None:
                 _shapes.move_to_end(key)
                 return base
-        base = _read_kept(key)
+        kept = _kept_file(key)
+        base = _read_kept(kept)
         if base is not None:
             with _lock:
                 _shapes[key] = base
@@ -148,7 +149,7 @@ class ShapeCachingConfigLoader(ConfigLoaderImpl):
             while len(_shapes) > MAX_SHAPES:
                 _shapes.popitem(last=False)
         if isinstance(base, bytes):
-            _write_kept(key, base)
+            _write_kept(kept, base)
         return base
 
     def _parse_overrides_and_create_caching_repo(self, config_name: str | None, overrides: list[str]
@@ -314,10 +315,9 @@ def _kept_file(key: tuple[Any, ...]) -> Path | None:
     return folder / f"{digest.hexdigest()[:32]}.pickle"
 
 
-def _read_kept(key: tuple[Any, ...]) -> bytes | None:
-    """A shape another process composed (its pickle, checked to load), or None. Only a file of the
-    user's own is read (unpickling runs code: a file someone else put there is composed over)."""
-    path = _kept_file(key)
+def _read_kept(path: Path | None) -> bytes | None:
+    """The shape another process kept at ``path`` (its pickle, checked to load), or None. Only a file
+    of the user's own is read (unpickling runs code: a file someone else put there is composed over)."""
     if path is None:
         return None
     try:
@@ -331,10 +331,10 @@ def _read_kept(key: tuple[Any, ...]) -> bytes | None:
     return data
 
 
-def _write_kept(key: tuple[Any, ...], data: bytes) -> None:
-    """Keep a shape for other processes: written to a temporary name and renamed (complete or absent);
-    the oldest files beyond :data:`MAX_FILES` deleted. A folder that cannot be written is left alone."""
-    path = _kept_file(key)
+def _write_kept(path: Path | None, data: bytes) -> None:
+    """Keep a shape for other processes at ``path``: written to a temporary name and renamed (complete
+    or absent); the oldest files beyond :data:`MAX_FILES` deleted. A folder that cannot be written is
+    left alone."""
     if path is None:
         return
     tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")

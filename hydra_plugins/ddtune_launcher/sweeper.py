@@ -11,7 +11,7 @@ each shape, so every error the full check would catch is still caught before any
 
 Its launcher gets the sweep's config loader as :class:`~hydra_plugins.ddtune_launcher._loader.ShapeCachingConfigLoader`:
 each process that runs jobs (this one, a joblib or Ray worker, a SLURM job) composes each shape once
-and every further job of that shape from a copy (12 ms instead of 120 ms).
+and every further job of that shape from a copy (5 ms instead of 80–150 ms).
 """
 
 from __future__ import annotations
