@@ -28,9 +28,11 @@ Figures:
   periodic, a parametric and a virtual-response prediction.
 
 * a 200-job VRFT seed study (``plots=false``) through joblib, a private Ray and submitit's local
-  executor, each on 2 workers: jobs per second and the per-job overhead beyond the jobs' own
-  compute (``total_time_s``), i.e. (wall × workers − Σ compute) / jobs; target ≤ 0.3 s on joblib
-  and Ray (``--jobs`` sets the size).
+  executor, each on 2 workers: jobs per second, the wall-clock overhead beyond the jobs' own
+  compute (``total_time_s``), i.e. (wall × workers − Σ compute) / jobs, and the CPU per job beyond
+  the hand-written loop's per run (the same jobs one after another in one process:
+  :func:`pipeline.tools.handwritten.loop`); target ≤ 0.3 s on joblib and Ray (``--jobs`` sets the
+  size).
 
 Later issues append their figures to :data:`BENCHMARKS`.
 """
@@ -178,14 +180,11 @@ def vtiger_nine() -> list[tuple[str, str, str]]:
 
 def _cpu(cmd: list[str], cwd: Path) -> float:
     """CPU seconds (user + system) of a child process."""
-    import resource
-
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    before = _children_cpu()
     res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if res.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {res.stderr.strip().splitlines()[-1:]}")
-    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return _children_cpu() - before
 
 
 def single_run(repeat: int = 5) -> list[tuple[str, str, str]]:
@@ -279,14 +278,24 @@ LAUNCHERS = {
 
 def launcher_overhead(jobs: int = 200, workers: int = 2, only: Sequence[str] | None = None
                       ) -> list[tuple[str, str, str]]:
-    """Wall time of a VRFT seed study per launcher (``only``: these of :data:`LAUNCHERS`), against
-    the summed compute of its jobs."""
+    """A VRFT seed study per launcher (``only``: these of :data:`LAUNCHERS`): its wall time against
+    the summed compute of its jobs, and its CPU per job against the hand-written loop's per run
+    (:func:`pipeline.tools.handwritten.loop`: the same jobs one after another in one process, each
+    its own experiment, VRFT, validation, files and MLflow run; the loop's imports counted too, as
+    the sweep's launcher's and workers' are). CPU is the machine's while each runs: run it on a
+    quiet machine."""
     import json
     import os
 
     rows = []
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     env.pop("MLFLOW_TRACKING_URI", None)
+    with tempfile.TemporaryDirectory() as tmp:
+        before = _machine_cpu()
+        subprocess.run([sys.executable, "-m", "pipeline.tools.handwritten", "--loop", str(jobs), tmp], check=True,
+                       capture_output=True)
+        loop_cpu = (_machine_cpu() - before) / jobs
+    rows.append((f"hand-written loop of the {jobs} jobs in one process, CPU", f"{loop_cpu:.2f} s/run", ""))
     for name, extra in LAUNCHERS.items():
         if only and name.split(" ")[0] not in only:
             continue
@@ -294,9 +303,11 @@ def launcher_overhead(jobs: int = 200, workers: int = 2, only: Sequence[str] | N
             cwd = Path(tmp)
             cmd = [sys.executable, "-m", "pipeline", "-m", "plant=g1", "method=vrft", "data.duration=5",
                    "plots=false", f"seed=range({jobs})", *extra]
+            before = _machine_cpu()
             t0 = time.perf_counter()
             res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
             wall = time.perf_counter() - t0
+            cpu = (_machine_cpu() - before) / jobs  # (the launcher, its workers, Ray's daemons)
             docs = [json.loads(p.read_text()) for p in cwd.glob("outputs/multirun/*/*/*/summary.json")]
             if res.returncode != 0 or len(docs) != jobs:
                 rows.append((f"{jobs}-job seed study, {name}", f"failed ({len(docs)} summaries): "
@@ -304,11 +315,36 @@ def launcher_overhead(jobs: int = 200, workers: int = 2, only: Sequence[str] | N
                 continue
             compute = sum(d["metrics"]["total_time_s"] for d in docs)
             overhead = (wall * workers - compute) / jobs
+            target = "≤ 0.3 s/job" if name != "submitit_local" else ""
             rows.append((f"{jobs}-job VRFT seed study, {name} ({workers} workers)",
                          f"{wall:.1f} s, {jobs / wall:.1f} jobs/s; compute {compute:.1f} s; overhead "
-                         f"{overhead:.2f} s/job; wall / (compute / {workers}) = {wall * workers / compute:.1f}×",
-                         "≤ 0.3 s/job" if name != "submitit_local" else ""))
+                         f"{overhead:.2f} s/job; wall / (compute / {workers}) = {wall * workers / compute:.1f}×", ""))
+            rows.append((f"{jobs}-job VRFT seed study, {name}: CPU per job beyond the hand-written loop's per run",
+                         f"{cpu - loop_cpu:.2f} s/job ({cpu:.2f} s/job against {loop_cpu:.2f} s/run)", target))
     return rows
+
+
+def _machine_cpu() -> float:
+    """Busy CPU seconds of the whole machine (Linux's /proc/stat), else of this process's children
+    that have been waited for. A sweep's processes are not all this process's descendants that it
+    waits for (Ray's workers are the raylet's), so the launchers' figures take the machine's: they
+    are right on a quiet machine."""
+    import os
+
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return _children_cpu()
+    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")  # (all but idle and iowait)
+
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process's children that have been waited for."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
 
 
 #: What each benchmark costs on a 2-core machine, roughly (stated before it runs).

@@ -76,16 +76,14 @@ def margins(g, c, ts: float) -> dict[str, float]:
     return out
 
 
-def main(folder: str) -> dict[str, float]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def job(out: Path, duration: float = 30.0, plots: bool = True, experiment: str = "handwritten") -> dict[str, float]:
+    """One run: the experiment, VRFT, the validation, the files and one MLflow run in ``out``'s parent
+    store (``out`` is the run's folder; :func:`main` and :func:`loop` say where)."""
     import mlflow
 
-    out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
-    ts, n = 0.01, 3000
+    ts = 0.01
+    n = int(round(duration / ts))
     t = np.arange(n) * ts
     numd, dend, _ = signal.cont2discrete(([64.0], [1, 8, 24, 32, 16]), ts, method="zoh")
     g = (numd[0], dend)  # (num and den of one length: the same coefficients in ascending powers of z⁻¹)
@@ -109,20 +107,14 @@ def main(folder: str) -> dict[str, float]:
     np.savetxt(out / "experiment.csv", np.column_stack([t, r, u, y]), delimiter=",", header="t,r,u,y", comments="")
     np.savetxt(out / "validation.csv", np.column_stack([t, r, u1, y1, y_m]), delimiter=",", header="t,r,u,y,y_model",
                comments="")
-    for name, rows in (("experiment", ((y, "y"), (u, "u"))), ("validation", ((y1, "y"), (y_m, "M r"))),
-                       ("step", ((y, "initial"), (y1, "tuned")))):
-        fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-        for k, (sig_, label) in enumerate(rows):
-            ax[k].plot(t, r, "k--", lw=0.8)
-            ax[k].plot(t, sig_, label=label)
-            ax[k].legend()
-        fig.savefig(out / f"{name}.png", dpi=72)
-        plt.close(fig)
+    if plots:
+        _plots(out, t, r, {"experiment": ((y, "y"), (u, "u")), "validation": ((y1, "y"), (y_m, "M r")),
+                           "step": ((y, "initial"), (y1, "tuned"))})
     gains = dict(zip(("KP", "KI", "KD"), map(float, theta), strict=True))
     (out / "summary.json").write_text(json.dumps({"params": gains, "metrics": metrics}, indent=2))
 
-    mlflow.set_tracking_uri(f"sqlite:///{(out / 'mlflow.db').resolve()}")
-    mlflow.set_experiment("handwritten")
+    mlflow.set_tracking_uri(f"sqlite:///{(out.parent / 'mlflow.db').resolve()}")
+    mlflow.set_experiment(experiment)
     with mlflow.start_run():
         mlflow.log_params({"plant": "g1", "method": "vrft", **{f"initial_{k}": v for k, v in
                                                                zip(("KP", "KI", "KD"), theta0, strict=True)}})
@@ -133,5 +125,39 @@ def main(folder: str) -> dict[str, float]:
     return {**gains, **metrics}
 
 
+def _plots(out: Path, t: np.ndarray, r: np.ndarray, figures: dict) -> None:
+    """The three figures as PNG at 72 dpi: each signal against the reference."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for name, rows in figures.items():
+        fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        for k, (sig_, label) in enumerate(rows):
+            ax[k].plot(t, r, "k--", lw=0.8)
+            ax[k].plot(t, sig_, label=label)
+            ax[k].legend()
+        fig.savefig(out / f"{name}.png", dpi=72)
+        plt.close(fig)
+
+
+def main(folder: str) -> dict[str, float]:
+    """The single run (30 s of data, with its figures) in ``folder``; its store is ``folder/mlflow.db``."""
+    out = Path(folder)
+    return job(out / "run", 30.0, plots=True)
+
+
+def loop(folder: str, jobs: int, duration: float = 5.0) -> None:
+    """The seed study's jobs one after another in this process, as a user would loop over them by
+    hand: ``jobs`` runs of 5 s of data without figures, each in its own folder and MLflow run of
+    ``folder/mlflow.db`` (the launchers' benchmark sets the sweep's CPU per job against this loop's)."""
+    for i in range(jobs):
+        job(Path(folder) / f"job{i}", duration, plots=False, experiment="handwritten-loop")
+
+
 if __name__ == "__main__":
-    print(json.dumps(main(sys.argv[1] if len(sys.argv) > 1 else "handwritten")))
+    if len(sys.argv) > 2 and sys.argv[1] == "--loop":  # python -m pipeline.tools.handwritten --loop JOBS FOLDER
+        loop(sys.argv[3], int(sys.argv[2]))
+    else:
+        print(json.dumps(main(sys.argv[1] if len(sys.argv) > 1 else "handwritten")))
