@@ -60,8 +60,11 @@ def zeros_inside(nums: np.ndarray, radius: float) -> np.ndarray:
 
 
 def _pad_add(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    n = max(p.size, q.size)
-    return np.pad(p, (0, n - p.size)) + np.pad(q, (0, n - q.size))
+    """p + q, polynomials in ascending powers of z⁻¹ (the shorter one extended by zeros)."""
+    long, short = (p, q) if p.size >= q.size else (q, p)
+    out = np.array(long, dtype=np.result_type(p, q, float))
+    out[: short.size] += short
+    return out
 
 
 def characteristic_polynomial(g: DiscreteTF, c: DiscreteTF) -> np.ndarray:

@@ -3,7 +3,7 @@ response, margins that the data cannot tell reported as unknown, and bands from 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -103,12 +103,11 @@ def margins_of(g: np.ndarray, omega: np.ndarray, known: np.ndarray, k: DiscreteT
     dense = np.linspace(logw[0], logw[-1], max(2000, 20 * w.size))
     wd = np.exp(dense)
     kd = k.freqresp(wd)
-    smooth = _margins(kd * np.exp(PchipInterpolator(logw, logmag)(dense) + 1j * PchipInterpolator(logw, phase)(dense)),
-                      wd)
-    straight = _margins(kd * np.exp(np.interp(dense, logw, logmag) + 1j * np.interp(dense, logw, phase)), wd)
-    out, unknown = smooth
-    spread = {key: abs(out[key] - straight[0][key]) for key in ("gain_margin_db", "phase_margin_deg")
-              if key in out and key in straight[0]}
+    polar = PchipInterpolator(logw, np.column_stack([logmag, phase]))(dense)  # (both curves in one interpolant)
+    out, unknown = _margins(kd * np.exp(polar[:, 0] + 1j * polar[:, 1]), wd)
+    straight = crossover_margins(kd * np.exp(np.interp(dense, logw, logmag) + 1j * np.interp(dense, logw, phase)), wd)
+    spread = {key: abs(out[key] - straight[key]) for key in ("gain_margin_db", "phase_margin_deg")
+              if key in out and key in straight}
     return out, unknown, spread
 
 
@@ -168,21 +167,44 @@ def model_figures(g: DiscreteTF, k: DiscreteTF, n: int) -> tuple[dict[str, float
     """The unit-step figures (``n`` samples) and margins of the loop of a plant model ``g`` and a
     controller ``k``, and its step response y and input u. Both closed-loop maps share the
     characteristic polynomial A_G A_K + B_G B_K: T = B_G B_K / it, r → u: A_G B_K / it."""
-    char = characteristic_polynomial(g, k)
+    return models_figures([g], k, n)[0]
+
+
+def models_figures(gs: Sequence[DiscreteTF], k: DiscreteTF, n: int
+                   ) -> list[tuple[dict[str, float], np.ndarray, np.ndarray]]:
+    """:func:`model_figures` of each plant model of ``gs`` (one sampling time) with one controller
+    ``k``: K's frequency response computed once, the step figures of all the loops in one call."""
+    if not gs:
+        return []
     ones = np.ones(n)
-    y = DiscreteTF(np.convolve(g.b, k.b), char, g.ts).filter(ones)
-    u = DiscreteTF(np.convolve(g.a, k.b), char, g.ts).filter(ones)
-    t = np.arange(n) * g.ts
-    figs = step_figures_of(t, y, u, 1.0, final=closed_loop_dc_gain(g, k)) if np.all(np.isfinite(y)) else {}
-    nyquist = np.pi / g.ts
+    ys, us, finals = [], [], []
+    for g in gs:
+        char = characteristic_polynomial(g, k)
+        ys.append(DiscreteTF(np.convolve(g.b, k.b), char, g.ts).filter(ones))
+        us.append(DiscreteTF(np.convolve(g.a, k.b), char, g.ts).filter(ones))
+        finals.append(closed_loop_dc_gain(g, k))
+    figs: list[dict[str, float]] = [{} for _ in gs]
+    finite = [i for i, y in enumerate(ys) if np.all(np.isfinite(y))]
+    if finite:
+        step = step_figures(np.arange(n) * gs[0].ts, np.array([ys[i] for i in finite]),
+                            final=np.array([finals[i] for i in finite]))
+        for row, i in enumerate(finite):
+            out = {key: float(step[key][row]) for key in ("overshoot_pct", "undershoot_pct", "settling_time_s",
+                                                           "rise_time_s")}
+            out["u_peak"] = float(np.max(np.abs(us[i])))  # (per unit step)
+            figs[i] = {key: v for key, v in out.items() if np.isfinite(v)}
+    nyquist = np.pi / gs[0].ts
     w = np.logspace(np.log10(nyquist) - 5, np.log10(nyquist * 0.9999), 2000)
     with np.errstate(all="ignore"):
-        loop = g.freqresp(w) * k.freqresp(w)
-    ok = np.isfinite(loop)
-    if ok.sum() > 2:
-        figs.update(_margins(loop[ok], w[ok])[0])  # (python-control's stability_margins is 50x slower)
-    figs["closed_loop_stable"] = float(closed_loop_radius(g, k) < 1.0)
-    return figs, y, u
+        kw = k.freqresp(w)
+    for g, out in zip(gs, figs, strict=True):
+        with np.errstate(all="ignore"):
+            loop = g.freqresp(w) * kw
+        ok = np.isfinite(loop)
+        if ok.sum() > 2:
+            out.update(crossover_margins(loop[ok], w[ok]))  # (python-control's stability_margins is 50x slower)
+        out["closed_loop_stable"] = float(closed_loop_radius(g, k) < 1.0)
+    return list(zip(figs, ys, us, strict=True))
 
 
 def widened(bands: Mapping[str, tuple[float, float]], spread: Mapping[str, float]) -> dict[str, tuple[float, float]]:

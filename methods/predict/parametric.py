@@ -30,7 +30,7 @@ from methods.core.errors import DataError
 from methods.core.experiment import Experiment
 from methods.core.results import Prediction, TuningResult
 from methods.core.transfer import DiscreteTF
-from methods.predict.common import bands_from, closed_loop_output, model_figures, starts_warm, window_cost
+from methods.predict.common import bands_from, closed_loop_output, models_figures, starts_warm, window_cost
 
 #: Model orders tried, and the share of the record held out to choose among them.
 ORDERS = (1, 2, 3, 4)
@@ -97,8 +97,11 @@ class OEModel:
 
 
 def _simulate(theta: np.ndarray, n: int, d: int, u: np.ndarray) -> np.ndarray:
+    """q^{-d} B/F u from rest (B/F filters u, then the delay shifts it: a filter of n taps, not d + n)."""
     b, f = theta[:n], np.concatenate([[1.0], theta[n:]])
-    return signal.lfilter(np.concatenate([np.zeros(d), b]), f, u)
+    y = np.zeros(u.size)
+    y[d:] = signal.lfilter(b, f, u[: u.size - d])
+    return y
 
 
 def _start(u: np.ndarray, y: np.ndarray, n: int, d: int, iterations: int = 8,
@@ -277,22 +280,23 @@ def parametric_prediction(data: Experiment, result: TuningResult, seed: Any = No
     r = np.asarray(data.r, dtype=float)
     warm = starts_warm(r, y)
 
-    def figures(g: DiscreteTF, length: int) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
-        figs, yv, uv = model_figures(g, k, length)
-        j = window_cost(closed_loop_output(g, k, r, warm), target) if figs.get("closed_loop_stable") else None
-        if j is not None:
-            figs["J"] = j
-        return figs, yv, uv
+    def figures(gs: list[DiscreteTF], length: int) -> list[tuple[dict[str, float], np.ndarray, np.ndarray]]:
+        found = models_figures(gs, k, length)
+        for g, (figs, _, _) in zip(gs, found, strict=True):
+            j = window_cost(closed_loop_output(g, k, r, warm), target) if figs.get("closed_loop_stable") else None
+            if j is not None:
+                figs["J"] = j
+        return found
 
     length = n
-    point, yv, uv = figures(model.tf(), length)
+    point, yv, uv = figures([model.tf()], length)[0]
     if point.get("closed_loop_stable") and "settling_time_s" not in point:  # (a loop slower than the record)
         length = HORIZON * n
-        point, yv, uv = figures(model.tf(), length)
+        point, yv, uv = figures([model.tf()], length)[0]
     rng = np.random.default_rng(seed)
     draws = rng.multivariate_normal(model.theta, model.cov, size=DRAWS, method="eigh")
-    drawn = [figures(g, length)[0] for g in (model.tf(th) for th in draws) if g.is_stable()]
-    rival = [figures(g, length)[0] for g in model.rivals if g.is_stable()]
+    drawn = [f[0] for f in figures([g for g in (model.tf(th) for th in draws) if g.is_stable()], length)]
+    rival = [f[0] for f in figures([g for g in model.rivals if g.is_stable()], length)]
     stable = point.pop("closed_loop_stable", 1.0)
     # the band is of the loops that are stable (an unstable loop's figures are no figures); how many
     # of the models give an unstable loop is said
