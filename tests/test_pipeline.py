@@ -471,3 +471,24 @@ def test_report_finds_the_latest_sweep_of_its_kind_a_sweep_by_its_folder_and_ref
     empty.mkdir()
     with pytest.raises(SystemExit, match=f"error: no finished runs in the sweep {empty} to report"):
         main(["--uri", uri, "--sweep", str(empty)])
+
+
+def test_the_hand_written_loop_of_the_launchers_benchmark_does_each_job(store, tmp_path):
+    """``ddtune-bench --only launchers`` sets a sweep's CPU per job against this loop: each of its
+    jobs is the experiment, VRFT, the validation, the files and one MLflow run, as a job's."""
+    import shutil
+
+    from mlflow.tracking import MlflowClient
+
+    from pipeline.tools.handwritten import loop
+
+    shutil.copy(store / "mlflow.db", tmp_path / "mlflow.db")  # (a store with its schema: no migrations)
+    loop(str(tmp_path), 2)
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    runs = client.search_runs([client.get_experiment_by_name("handwritten-loop").experiment_id])
+    assert len(runs) == 2 and all(r.info.status == "FINISHED" for r in runs)
+    for r, folder in zip(sorted(runs, key=lambda r: r.info.start_time), ("job0", "job1"), strict=True):
+        assert r.data.metrics["J"] < 0.1 * r.data.metrics["J0"] and 0 < r.data.metrics["KP"] < 0.6
+        assert sorted(a.path for a in client.list_artifacts(r.info.run_id)) == [
+            "experiment.csv", "summary.json", "validation.csv"]
+        assert len((tmp_path / folder / "experiment.csv").read_text().splitlines()) == 501  # (5 s at 10 ms)

@@ -363,3 +363,37 @@ def test_steiglitz_mcbride_continued_equals_its_iterations_from_scratch_and_the_
     model = fit_oe(u, y, 0.01)
     assert (model.order, model.delay) == (1, 3)
     np.testing.assert_allclose([model.b[0], model.f[1]], [0.2, -0.8], atol=5e-3)
+
+
+def test_the_band_models_figures_in_one_batch_equal_each_models_own():
+    """The band's models are judged together (K's frequency response once, their step figures in
+    one call): bit for bit what each model's own ``model_figures`` gives, a model with a delay, one
+    whose loop is unstable and one without a steady state among them."""
+    from methods.predict.common import models_figures
+
+    k = pid(0.01).tf(np.array([0.6, 0.38, 0.24]))
+    gs = [DiscreteTF(np.array([0.0, 0.02, 0.015]), np.array([1.0, -1.6, 0.64]), 0.01),
+          DiscreteTF(np.concatenate([np.zeros(30), [0.05]]), np.array([1.0, -0.95]), 0.01),
+          DiscreteTF(np.array([0.0, 3.0]), np.array([1.0, -0.5]), 0.01),  # (too much gain)
+          DiscreteTF(np.array([0.0, 0.01]), np.array([1.0, -1.0]), 0.01)]  # (an integrator)
+    batch = models_figures(gs, k, 1500)
+    assert [f["closed_loop_stable"] for f, _, _ in batch] == [1.0, 0.0, 0.0, 1.0]
+    for g, (figs, y, u) in zip(gs, batch, strict=True):
+        own, y1, u1 = model_figures(g, k, 1500)
+        assert figs == own and ("phase_margin_deg" in own or not own["closed_loop_stable"])
+        np.testing.assert_array_equal(y, y1)
+        np.testing.assert_array_equal(u, u1)
+
+
+def test_the_output_error_simulation_shifts_by_the_delay_as_the_delayed_filter_does():
+    """q^{-d} B/F u computed as B/F u shifted by d samples equals the filter with d leading zeros."""
+    from scipy import signal
+
+    from methods.predict.parametric import _simulate
+
+    u = np.random.default_rng(2).standard_normal(3000)
+    theta = np.array([0.02, 0.015, -1.6, 0.64])
+    for d in (0, 1, 57):
+        direct = signal.lfilter(np.concatenate([np.zeros(d), theta[:2]]), np.concatenate([[1.0], theta[2:]]), u)
+        np.testing.assert_allclose(_simulate(theta, 2, d, u), direct, rtol=1e-12, atol=1e-13)
+        assert np.all(_simulate(theta, 2, d, u)[:d] == 0.0)

@@ -14,7 +14,9 @@ It does what the pipeline's run does, on the same data:
   PNG at 72 dpi, two CSV files and a JSON summary;
 * one MLflow run in a SQLite store: its params, metrics and these files as artifacts.
 
-Usage: ``python -m pipeline.tools.handwritten FOLDER`` (the store is ``FOLDER/mlflow.db``).
+Usage: ``python -m pipeline.tools.handwritten FOLDER`` (the files in ``FOLDER/run``, the store
+``FOLDER/mlflow.db``); ``python -m pipeline.tools.handwritten --loop JOBS FOLDER`` runs the
+launchers' benchmark loop (:func:`loop`).
 """
 
 from __future__ import annotations
