@@ -78,7 +78,7 @@ def step_figures_of(t: np.ndarray, y: np.ndarray, u: np.ndarray | None, size: fl
     return {k: v for k, v in out.items() if np.isfinite(v)}
 
 
-def margins_of(g: np.ndarray, omega: np.ndarray, known: np.ndarray, k: DiscreteTF
+def margins_of(g: np.ndarray, omega: np.ndarray, known: np.ndarray, k: DiscreteTF, spread: bool = True
                ) -> tuple[dict[str, float], list[str], dict[str, float]]:
     """Gain and phase margins of the loop G K and their crossover frequencies, from the plant's
     frequency response ``g`` where the data knows it (``known``); a crossover outside that range
@@ -90,7 +90,7 @@ def margins_of(g: np.ndarray, omega: np.ndarray, known: np.ndarray, k: DiscreteT
     PCHIP does not overshoot between noisy points. The controller is known exactly at every
     frequency, so only G is interpolated (a PI's zero between two harmonics turns the loop's phase
     fast). The third result is the interpolation's own uncertainty per margin: how far the margins
-    move with straight lines in place of the cubics.
+    move with straight lines in place of the cubics (``spread=False``: not computed, empty).
     """
     from scipy.interpolate import PchipInterpolator
 
@@ -105,10 +105,11 @@ def margins_of(g: np.ndarray, omega: np.ndarray, known: np.ndarray, k: DiscreteT
     kd = k.freqresp(wd)
     polar = PchipInterpolator(logw, np.column_stack([logmag, phase]))(dense)  # (both curves in one interpolant)
     out, unknown = _margins(kd * np.exp(polar[:, 0] + 1j * polar[:, 1]), wd)
+    if not spread:
+        return out, unknown, {}
     straight = crossover_margins(kd * np.exp(np.interp(dense, logw, logmag) + 1j * np.interp(dense, logw, phase)), wd)
-    spread = {key: abs(out[key] - straight[key]) for key in ("gain_margin_db", "phase_margin_deg")
-              if key in out and key in straight}
-    return out, unknown, spread
+    return out, unknown, {key: abs(out[key] - straight[key]) for key in ("gain_margin_db", "phase_margin_deg")
+                          if key in out and key in straight}
 
 
 def low_frequency_sign(g: np.ndarray, omega: np.ndarray, k: DiscreteTF) -> float:

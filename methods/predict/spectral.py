@@ -82,6 +82,6 @@ def _figures(g, k, w, known, t, nper, kt) -> tuple[dict[str, float], list[str], 
     h, hu = np.fft.irfft(tr, nper), np.fft.irfft(ur, nper)
     y, u = np.cumsum(h), np.cumsum(hu)
     figs = step_figures_of(t, y, u, 1.0)
-    margins, unknown, _ = margins_of(g, w, known, kt)
+    margins, unknown, _ = margins_of(g, w, known, kt, spread=False)
     figs.update(margins)
     return figs, unknown, y, u

@@ -89,10 +89,12 @@ def _quiet():
 
 
 def _predict(step: StepOptions, data: Experiment, result: TuningResult, sigma: float = 0.0,
-             target: np.ndarray | None = None, theta0: np.ndarray | None = None) -> Prediction:
+             target: np.ndarray | None = None, theta0: np.ndarray | None = None, spread: bool = True) -> Prediction:
     """The virtual response; its margins read where the data knows G (as the periodic predictor
-    does); J (and J0 of ``theta0``) against ``target`` over the step's stretch of the record."""
-    model = step.prepare(data, result.controller, warn=False)
+    does); J (and J0 of ``theta0``) against ``target`` over the step's stretch of the record
+    (``spread=False``: without the margins' interpolation uncertainty, which a replica's figures do
+    not need)."""
+    model = step.prepare(data, result.controller, warn=False, optimiser=False)  # (no swarm to evaluate)
     ev = model.evaluate(result.controller_theta, want_u=True, precise=True)
     pred = response_prediction(model, ev)
     costs = {}
@@ -113,21 +115,21 @@ def _predict(step: StepOptions, data: Experiment, result: TuningResult, sigma: f
         g = (vl.Y0s / vl.U0s).astype(complex)
         rel = np.sqrt(vl.n) * sigma / np.abs(vl.Y0s)
     known = (np.abs(vl.U0s) > 1e-9 * np.abs(vl.U0s).max()) & (w > 0) & np.isfinite(g) & (rel <= MAX_RELATIVE_ERROR)
-    margins, unknown, spread = margins_of(g, w, known, k)
+    margins, unknown, spread_of = margins_of(g, w, known, k, spread)
     figures = {key: v for key, v in pred.figures.items() if key not in ("gain_margin_db", "phase_margin_deg")}
     figures.update(margins)
     figures["low_frequency_sign"] = low_frequency_sign(g[known], w[known], k)
     figures.update(costs)
     window = (pred.start, pred.start + min(seg, data.n - pred.start)) if costs else None
     said = tuple(f"the step data: {w}" for w in model.step.warnings)  # (A6: the virtual response assumes it)
-    return replace(pred, figures=figures, unknown=tuple(unknown), bands=spread, cost_window=window,
+    return replace(pred, figures=figures, unknown=tuple(unknown), bands=spread_of, cost_window=window,
                    notes=pred.notes + said)
 
 
 def _figures(step: StepOptions, data: Experiment, result: TuningResult, sigma: float,
              target: np.ndarray | None = None) -> dict[str, float]:
     try:
-        return dict(_predict(step, data, result, sigma, target).figures)
+        return dict(_predict(step, data, result, sigma, target, spread=False).figures)  # (a replica's figures only)
     except Exception:  # noqa: BLE001 - a replica that fails counts as none
         return {}
 

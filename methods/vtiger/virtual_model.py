@@ -202,9 +202,11 @@ class StepOptions:
         return StepData(u00=u00, y00=y00, r00=r00, t=t, pad=pad, k_step=k_step, rest=rest, levels=levels,
                         frf_error=frf_error, rest_window=window, warnings=tuple(problems), offset=lo)
 
-    def prepare(self, data: Experiment, controller: LinearController, warn: bool = True) -> VirtualModel:
+    def prepare(self, data: Experiment, controller: LinearController, warn: bool = True,
+                optimiser: bool = True) -> VirtualModel:
         """The step data of ``data`` prepared for candidates of ``controller`` (``warn``: see
-        :meth:`step_data`)."""
+        :meth:`step_data`; ``optimiser=False``: only the reported figures' double-precision loop is
+        built, and the optimiser's evaluations use it too)."""
         step = self.step_data(data, warn)
 
         def loop(single: bool) -> VirtualLoop:
@@ -212,7 +214,9 @@ class StepOptions:
                                levels=step.levels, frf_error=step.frf_error, max_frf_error=self.max_frf_error,
                                rest_window=step.rest_window)
 
-        return VirtualModel(step, controller, data.ts, fast=loop(True), precise=loop(False), options=self)
+        precise = loop(False)
+        return VirtualModel(step, controller, data.ts, fast=loop(True) if optimiser else precise, precise=precise,
+                            options=self)
 
 
 @dataclass(frozen=True, eq=False)
