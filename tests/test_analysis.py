@@ -75,19 +75,3 @@ def test_sampling_and_realisations_equal_python_control():
     np.testing.assert_allclose(matched.a, DiscreteTF.from_control(ref).a)
     a, b, c, d = realise(np.array([2.5]), np.array([1.0]))
     assert a.shape == (0, 0) and b.shape == (0, 1) and c.shape == (1, 0) and d[0, 0] == 2.5
-
-
-def test_closed_loop_stability_by_the_count_is_the_radius_s_verdict():
-    """A delay's loop has its stability counted (the argument principle) where the radius would take
-    its companion matrix's eigenvalues: the same verdict on 400 loops of delays 0–100 and gains from
-    well inside to beyond the stability limit, near the limit too."""
-    from methods.core.analysis import closed_loop_stable
-
-    rng = np.random.default_rng(3)
-    verdicts = []
-    for _ in range(400):
-        g, c = loop(int(rng.integers(0, 100)), float(np.exp(rng.uniform(-6, 1))), float(rng.uniform(0.5, 0.99)))
-        stable = closed_loop_stable(g, c)
-        assert stable == (closed_loop_radius(g, c) < 1.0)
-        verdicts.append(stable)
-    assert 100 < sum(verdicts) < 300  # (both verdicts, often)

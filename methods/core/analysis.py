@@ -20,7 +20,6 @@ __all__ = [
     "characteristic_polynomial",
     "closed_loop_poles",
     "closed_loop_radius",
-    "closed_loop_stable",
     "frequency_margins",
     "loop_margins",
     "nyquist_encirclements",
@@ -122,24 +121,6 @@ def closed_loop_radius(g: DiscreteTF, c: DiscreteTF) -> float:
     if confirmed and radius < 1.0 <= radius * (1 + 1e-5):
         confirmed = _roots_outside(p, 0.0) == 0  # (and none beyond the unit circle: stable)
     return radius if confirmed else spectral_radius(p)
-
-
-#: From this many coefficients on, :func:`closed_loop_stable` counts roots instead of computing them.
-COUNT_DEGREE = 12
-
-
-def closed_loop_stable(g: DiscreteTF, c: DiscreteTF) -> bool:
-    """Whether every closed-loop pole of plant ``g`` and controller ``c`` lies inside the unit circle
-    (:func:`closed_loop_radius` < 1). A long characteristic polynomial (a delay's loop) has its roots
-    outside the circle counted by the argument principle (one FFT, not the n³ eigenvalues of its
-    companion matrix); where the count cannot be resolved (a pole that close to the circle), and
-    for short polynomials, the radius decides."""
-    p = np.trim_zeros(characteristic_polynomial(g, c), "b")
-    if p.size >= COUNT_DEGREE and np.all(np.isfinite(p)) and p[0] != 0.0:
-        outside = _roots_outside(p, 0.0, max_m=1 << (int(np.ceil(np.log2(16 * p.size))) + 3))  # (a few doublings)
-        if outside is not None:
-            return outside == 0
-    return closed_loop_radius(g, c) < 1.0
 
 
 def schur_stable(a: np.ndarray) -> bool:

@@ -10,7 +10,7 @@ import numpy as np
 from methods.core.analysis import (
     characteristic_polynomial,
     closed_loop_dc_gain,
-    closed_loop_stable,
+    closed_loop_radius,
     crossover_margins,
 )
 from methods.core.step import step_figures
@@ -205,7 +205,7 @@ def models_figures(gs: Sequence[DiscreteTF], k: DiscreteTF, n: int
         ok = np.isfinite(loop)
         if ok.sum() > 2:
             out.update(crossover_margins(loop[ok], w[ok]))  # (python-control's stability_margins is 50x slower)
-        out["closed_loop_stable"] = float(closed_loop_stable(g, k))
+        out["closed_loop_stable"] = float(closed_loop_radius(g, k) < 1.0)
     return list(zip(figs, ys, us, strict=True))
 
 
