@@ -255,6 +255,17 @@ def test_every_method_gets_a_prediction_compared_with_the_truth(run):
     assert (out / "prediction.png").stat().st_size > 10_000
 
 
+def test_a_loop_with_poles_near_the_unit_circle_is_predicted_stable_as_it_is(run):
+    """G1 from closed-loop PRBS, the output-error model alone: the tuned loop on the fitted model has
+    its largest pole at 0.994 in z, where counting the roots outside the circle by the argument
+    principle on a grid of 256 points says two (the sampled curve seems to wind about 0): the
+    prediction must say stable and hold the truth, as the validated loop is."""
+    doc, _ = run("plant.noise_std=0.002", "data=prbs", "data.duration=40", "validate.predictor=parametric")
+    m = doc["metrics"]
+    assert m["predicted_stable"] == 1.0 and m["prediction_covered"] == 1.0 and doc["verdict"] == "improved"
+    assert m["predicted_phase_margin_deg"] == pytest.approx(m["phase_margin_deg"], abs=1.0)
+
+
 def test_recorded_square_wave_gets_its_verdict_from_the_prediction(run):
     _, out = run(*SQUARE, "method=none")
     rec, _ = run("plant=recorded", f"plant.path={out / 'experiment.csv'}", "controller=pi", "method=none",
