@@ -180,10 +180,9 @@ def models_figures(gs: Sequence[DiscreteTF], k: DiscreteTF, n: int
     ones = np.ones(n)
     ys, us, finals = [], [], []
     for g in gs:
-        y = DiscreteTF(np.convolve(g.b, k.b), characteristic_polynomial(g, k), g.ts).filter(ones)
-        ys.append(y)
-        with np.errstate(all="ignore"):  # (u = K (r − y): the controller's own filter, not A_G B_K over the loop's)
-            us.append(k.filter(ones - y))
+        char = characteristic_polynomial(g, k)
+        ys.append(DiscreteTF(np.convolve(g.b, k.b), char, g.ts).filter(ones))
+        us.append(DiscreteTF(np.convolve(g.a, k.b), char, g.ts).filter(ones))
         finals.append(closed_loop_dc_gain(g, k))
     figs: list[dict[str, float]] = [{} for _ in gs]
     finite = [i for i, y in enumerate(ys) if np.all(np.isfinite(y))]
