@@ -75,3 +75,17 @@ def test_sampling_and_realisations_equal_python_control():
     np.testing.assert_allclose(matched.a, DiscreteTF.from_control(ref).a)
     a, b, c, d = realise(np.array([2.5]), np.array([1.0]))
     assert a.shape == (0, 0) and b.shape == (0, 1) and c.shape == (1, 0) and d[0, 0] == 2.5
+
+
+def test_the_root_count_is_not_fooled_by_a_cluster_of_roots_at_the_circle():
+    """The loop of an output-error model of G1 and a tuned PID (its largest pole at 0.994): on 256
+    points every phase step is below π/2 yet the polygon winds twice; the count holds only where a
+    grid of twice as many agrees, and there are no roots outside."""
+    p = np.array([1.0, -4.921418692468354, 9.68800278749017, -9.53546553764891, 4.6925976343564795,
+                  -0.9237161917293858, 0.0, 0.0, 0.0, 0.0, 0.00062087936757761, -0.0028341559402782343,
+                  0.005191111500812806, -0.004770681443179774, 0.0022003557922967917, -0.0004075086406489203])
+    from methods.core.analysis import _winding
+
+    assert _winding(np.fft.fft(p / np.abs(p).max(), 256)) == 2  # (the coarse grid alone)
+    assert np.max(np.abs(np.roots(p))) == pytest.approx(0.99419, abs=1e-5)
+    assert _roots_outside(p, 0.0) == 0

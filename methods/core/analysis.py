@@ -179,20 +179,31 @@ def _ring_roots(q: np.ndarray, r: np.ndarray, d: int, iterations: int = 200) -> 
 def _roots_outside(p: np.ndarray, log_rho: float, max_m: int = 1 << 20) -> int | None:
     """How many roots of p(z⁻¹) lie outside |z| = exp(log_rho) (the argument principle: minus the
     winding number about 0 of Σ pₖ ρ⁻ᵏ e^{−jωk}, by FFT on a grid where the phase moves less than
-    π/2 between points); None when ``max_m`` points do not resolve it (a root that close to the circle)."""
+    π/2 between points, and the same count on a grid of twice as many: near a cluster of roots at
+    the circle the curve passes close to 0 between the points of a coarse grid and can seem to
+    wind); None when ``max_m`` points do not resolve it (a root that close to the circle)."""
     with np.errstate(divide="ignore"):
         log_c = np.log(np.abs(p)) - np.arange(p.size) * log_rho
     c = np.sign(p) * np.exp(log_c - np.max(log_c))  # (scaled: ρ⁻ᵏ over a thousand powers would overflow)
     m = 1 << max(int(np.ceil(np.log2(16 * p.size))), 6)
     while True:
-        v = np.fft.fft(c, m)
-        with np.errstate(all="ignore"):
-            step = np.angle(np.roll(v, -1) / v)
-        if np.max(np.abs(step)) < np.pi / 2:
-            return max(int(round(-np.sum(step) / (2 * np.pi))), 0)
-        if m >= max_m:
+        v = np.fft.fft(c, 2 * m)  # (its even points are the grid of m)
+        counts = [_winding(w) for w in (v[::2], v)]
+        if counts[0] is not None and counts[0] == counts[1]:
+            return max(counts[0], 0)
+        if 2 * m >= max_m:
             return None
         m *= 2
+
+
+def _winding(v: np.ndarray) -> int | None:
+    """Minus the winding number about 0 of the closed polygon ``v``; None where a step of its phase
+    reaches π/2 (too coarse to tell)."""
+    with np.errstate(all="ignore"):
+        step = np.angle(np.roll(v, -1) / v)
+    if not np.max(np.abs(step)) < np.pi / 2:
+        return None
+    return int(round(-np.sum(step) / (2 * np.pi)))
 
 
 def _without_common_ones(b: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
