@@ -98,6 +98,7 @@ def normalise(value: Any, root: str) -> Any:
         return [normalise(v, root) for v in value]
     if isinstance(value, str):
         value = value.replace(root, "<root>")
+        value = re.sub(r"%27[0-9a-f]{32}%27", "%27<run-id>%27", value)  # (in a sweep's link: quoted for a URL)
         value = re.sub(r"\b[0-9a-f]{32}\b", "<run-id>", value)
         value = re.sub(r"\d{4}-\d{2}-\d{2}/\d{2}-\d{2}-\d{2}(-\d+)?", "<time>", value)
         return re.sub(r"experiments/\d+", "experiments/<id>", value)
