@@ -15,7 +15,9 @@ speed?``).
 
 from __future__ import annotations
 
+import ctypes
 import difflib
+import math
 import shutil
 import weakref
 from collections.abc import Mapping, Sequence
@@ -155,6 +157,14 @@ class FMUPlant(Plant):
                                       f"({' '.join(str(err).split())[:160]})") from None
         self._fmu = fmu
         self._get, self._set = (fmu.getFloat64, fmu.setFloat64) if self._fmi3 else (fmu.getReal, fmu.setReal)
+        # one sample's calls through FMI's own functions on buffers made once (FMPy's getReal and
+        # setReal build two ctypes arrays per call: a fifth of a sample's time)
+        self._vr_y_buf, self._vr_u_buf = (ctypes.c_uint * 1)(self._vr_y), (ctypes.c_uint * 1)(self._vr_u)
+        self._y_buf, self._u_buf = (ctypes.c_double * 1)(), (ctypes.c_double * 1)()
+        get, put = (fmu.fmi3GetFloat64, fmu.fmi3SetFloat64) if self._fmi3 else (fmu.fmi2GetReal, fmu.fmi2SetReal)
+        extra = (1,) if self._fmi3 else ()  # (FMI 3.0 also counts the values)
+        self._read = lambda: get(fmu.component, self._vr_y_buf, 1, self._y_buf, *extra)
+        self._write = lambda: put(fmu.component, self._vr_u_buf, 1, self._u_buf, *extra)
         self._finalizer = weakref.finalize(self, _release, fmu, folder)
 
     def reset(self, seed: int | None = None) -> None:
@@ -189,7 +199,8 @@ class FMUPlant(Plant):
         """The FMU's output variable, before the sensor's noise, range and resolution."""
         if self._fmu is None:
             self.reset()
-        return float(self._get([self._vr_y])[0])
+        self._call("getting the output", self._read)
+        return float(self._y_buf[0])
 
     def output(self) -> float:
         y = self.true_output()
@@ -218,9 +229,10 @@ class FMUPlant(Plant):
             ua = self._pending.pop(0)
         if self._fmu is None:
             self.reset()
-        if not np.isfinite(ua):
+        if not math.isfinite(ua):
             raise PlantError(f"plant: the input to the FMU {self.path.name} is not finite at t = {self._t:g} s")
-        self._call("setting the input", self._set, [self._vr_u], [ua])
+        self._u_buf[0] = ua
+        self._call("setting the input", self._write)
         self._call("DoStep", self._fmu.doStep, currentCommunicationPoint=self._t,
                    communicationStepSize=self.sample_time)
         self._t += self.sample_time
@@ -231,13 +243,18 @@ class FMUPlant(Plant):
         return self.input_limits
 
     def __getstate__(self) -> dict[str, Any]:  # (a sweep's worker builds its own instance)
-        state = {k: v for k, v in self.__dict__.items() if k not in ("_fmu", "_finalizer", "_rng", "_get", "_set")}
+        state = {k: v for k, v in self.__dict__.items() if k not in _PER_INSTANCE}
         state["_fmu"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._rng = np.random.default_rng(self.seed)
+
+
+#: What an FMUPlant holds of its FMU's instance (not pickled: a sweep's worker instantiates its own).
+_PER_INSTANCE = ("_fmu", "_finalizer", "_rng", "_get", "_set", "_read", "_write", "_vr_y_buf", "_vr_u_buf", "_y_buf",
+                 "_u_buf")
 
 
 def _release(fmu: Any, folder: str) -> None:
