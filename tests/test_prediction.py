@@ -408,3 +408,17 @@ def test_the_output_error_simulation_shifts_by_the_delay_as_the_delayed_filter_d
         direct = signal.lfilter(np.concatenate([np.zeros(d), theta[:2]]), np.concatenate([[1.0], theta[2:]]), u)
         np.testing.assert_allclose(_simulate(theta, 2, d, u), direct, rtol=1e-12, atol=1e-13)
         assert np.all(_simulate(theta, 2, d, u)[:d] == 0.0)
+
+
+def test_the_model_search_s_roots_are_numpy_s_to_the_last_bit():
+    """The Steiglitz–McBride step reflects unstable poles from the companion matrix's eigenvalues,
+    built as ``np.roots`` builds it: the same roots, bit for bit, on 800 random monic polynomials of
+    degree 1–4 (and a zero last coefficient, handed to ``np.roots`` itself)."""
+    from methods.predict.parametric import _roots
+
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 4):
+        for _ in range(200):
+            f = np.concatenate([[1.0], rng.normal(0, 2, n)])
+            np.testing.assert_array_equal(_roots(f), np.roots(f))
+    np.testing.assert_array_equal(_roots(np.array([1.0, -0.5, 0.0])), np.roots(np.array([1.0, -0.5, 0.0])))

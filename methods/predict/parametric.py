@@ -123,10 +123,20 @@ def _start(u: np.ndarray, y: np.ndarray, n: int, d: int, iterations: int = 8,
         theta = _least_squares(phi, yf[n:])
         f = np.concatenate([[1.0], theta[n:]])
         if not schur_stable(f):  # reflect unstable poles inside before filtering
-            roots = np.roots(f)
+            roots = _roots(f)
             f = np.real(np.poly(np.where(np.abs(roots) >= 1, 0.999 / np.conj(roots), roots)))
             theta[n:] = f[1:]
     return theta
+
+
+def _roots(f: np.ndarray) -> np.ndarray:
+    """The roots in z of F(z⁻¹) = 1 + f₁z⁻¹ + … + fₙz⁻ⁿ: the eigenvalues of the companion matrix
+    ``np.roots`` builds, without its checks (f₀ = 1; a zero fₙ is left to ``np.roots``)."""
+    if f.size < 2 or f[-1] == 0.0:
+        return np.roots(f)
+    companion = np.diag(np.ones(f.size - 2), -1)
+    companion[0] = -f[1:]  # (−f[1:]/f₀ with f₀ = 1)
+    return np.linalg.eigvals(companion)
 
 
 def _least_squares(phi: np.ndarray, target: np.ndarray) -> np.ndarray:
