@@ -100,7 +100,8 @@ def _simulate(theta: np.ndarray, n: int, d: int, u: np.ndarray) -> np.ndarray:
     """q^{-d} B/F u from rest (B/F filters u, then the delay shifts it: a filter of n taps, not d + n)."""
     b, f = theta[:n], np.concatenate([[1.0], theta[n:]])
     y = np.zeros(u.size)
-    y[d:] = signal.lfilter(b, f, u[: u.size - d])
+    if d < u.size:
+        y[d:] = signal.lfilter(b, f, u[: u.size - d])
     return y
 
 
