@@ -336,7 +336,8 @@ def _machine_cpu() -> float:
             v = [int(x) for x in f.readline().split()[1:9]]
     except (OSError, ValueError):
         return _children_cpu()
-    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")  # (all but idle and iowait)
+    user, nice, system, _idle, _iowait, irq, softirq, _steal = v  # (a hypervisor's steal is no one's work here)
+    return (user + nice + system + irq + softirq) / os.sysconf("SC_CLK_TCK")
 
 
 def _children_cpu() -> float:
