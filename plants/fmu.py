@@ -156,15 +156,15 @@ class FMUPlant(Plant):
             raise ConfigError("path", f"{self.path.name} cannot be instantiated on this platform "
                                       f"({' '.join(str(err).split())[:160]})") from None
         self._fmu = fmu
-        self._get, self._set = (fmu.getFloat64, fmu.setFloat64) if self._fmi3 else (fmu.getReal, fmu.setReal)
+        self._set = fmu.setFloat64 if self._fmi3 else fmu.setReal  # (the start values)
         # one sample's calls through FMI's own functions on buffers made once (FMPy's getReal and
         # setReal build two ctypes arrays per call: a fifth of a sample's time)
-        self._vr_y_buf, self._vr_u_buf = (ctypes.c_uint * 1)(self._vr_y), (ctypes.c_uint * 1)(self._vr_u)
+        vr_y, vr_u = (ctypes.c_uint * 1)(self._vr_y), (ctypes.c_uint * 1)(self._vr_u)
         self._y_buf, self._u_buf = (ctypes.c_double * 1)(), (ctypes.c_double * 1)()
         get, put = (fmu.fmi3GetFloat64, fmu.fmi3SetFloat64) if self._fmi3 else (fmu.fmi2GetReal, fmu.fmi2SetReal)
         extra = (1,) if self._fmi3 else ()  # (FMI 3.0 also counts the values)
-        self._read = lambda: get(fmu.component, self._vr_y_buf, 1, self._y_buf, *extra)
-        self._write = lambda: put(fmu.component, self._vr_u_buf, 1, self._u_buf, *extra)
+        self._read = lambda: get(fmu.component, vr_y, 1, self._y_buf, *extra)
+        self._write = lambda: put(fmu.component, vr_u, 1, self._u_buf, *extra)
         self._finalizer = weakref.finalize(self, _release, fmu, folder)
 
     def reset(self, seed: int | None = None) -> None:
@@ -253,8 +253,7 @@ class FMUPlant(Plant):
 
 
 #: What an FMUPlant holds of its FMU's instance (not pickled: a sweep's worker instantiates its own).
-_PER_INSTANCE = ("_fmu", "_finalizer", "_rng", "_get", "_set", "_read", "_write", "_vr_y_buf", "_vr_u_buf", "_y_buf",
-                 "_u_buf")
+_PER_INSTANCE = ("_fmu", "_finalizer", "_rng", "_set", "_read", "_write", "_y_buf", "_u_buf")
 
 
 def _release(fmu: Any, folder: str) -> None:

@@ -186,14 +186,13 @@ def _roots_outside(p: np.ndarray, log_rho: float, max_m: int = 1 << 20) -> int |
         log_c = np.log(np.abs(p)) - np.arange(p.size) * log_rho
     c = np.sign(p) * np.exp(log_c - np.max(log_c))  # (scaled: ρ⁻ᵏ over a thousand powers would overflow)
     m = 1 << max(int(np.ceil(np.log2(16 * p.size))), 6)
-    while True:
-        v = np.fft.fft(c, 2 * m)  # (its even points are the grid of m)
-        counts = [_winding(w) for w in (v[::2], v)]
-        if counts[0] is not None and counts[0] == counts[1]:
-            return max(counts[0], 0)
-        if 2 * m >= max_m:
-            return None
-        m *= 2
+    coarse = _winding(np.fft.fft(c, m))
+    while 2 * m <= max_m:
+        fine = _winding(np.fft.fft(c, 2 * m))
+        if coarse is not None and coarse == fine:
+            return max(coarse, 0)
+        coarse, m = fine, 2 * m
+    return None
 
 
 def _winding(v: np.ndarray) -> int | None:

@@ -78,9 +78,9 @@ def margins(g, c, ts: float) -> dict[str, float]:
     return out
 
 
-def job(out: Path, duration: float = 30.0, plots: bool = True, experiment: str = "handwritten") -> dict[str, float]:
-    """One run: the experiment, VRFT, the validation, the files and one MLflow run in ``out``'s parent
-    store (``out`` is the run's folder; :func:`main` and :func:`loop` say where)."""
+def job(out: Path, duration: float = 30.0, plots: bool = True) -> dict[str, float]:
+    """One run: the experiment, VRFT, the validation, the files in ``out`` and one MLflow run in the
+    store and experiment set before (:func:`main` and :func:`loop` set them, once)."""
     import mlflow
 
     out.mkdir(parents=True, exist_ok=True)
@@ -115,8 +115,6 @@ def job(out: Path, duration: float = 30.0, plots: bool = True, experiment: str =
     gains = dict(zip(("KP", "KI", "KD"), map(float, theta), strict=True))
     (out / "summary.json").write_text(json.dumps({"params": gains, "metrics": metrics}, indent=2))
 
-    mlflow.set_tracking_uri(f"sqlite:///{(out.parent / 'mlflow.db').resolve()}")
-    mlflow.set_experiment(experiment)
     with mlflow.start_run():
         mlflow.log_params({"plant": "g1", "method": "vrft", **{f"initial_{k}": v for k, v in
                                                                zip(("KP", "KI", "KD"), theta0, strict=True)}})
@@ -146,16 +144,26 @@ def _plots(out: Path, t: np.ndarray, r: np.ndarray, figures: dict) -> None:
 
 def main(folder: str) -> dict[str, float]:
     """The single run (30 s of data, with its figures) in ``folder``; its store is ``folder/mlflow.db``."""
-    out = Path(folder)
-    return job(out / "run", 30.0, plots=True)
+    _store(Path(folder), "handwritten")
+    return job(Path(folder) / "run", 30.0, plots=True)
 
 
 def loop(folder: str, jobs: int, duration: float = 5.0) -> None:
     """The seed study's jobs one after another in this process, as a user would loop over them by
     hand: ``jobs`` runs of 5 s of data without figures, each in its own folder and MLflow run of
     ``folder/mlflow.db`` (the launchers' benchmark sets the sweep's CPU per job against this loop's)."""
+    _store(Path(folder), "handwritten-loop")
     for i in range(jobs):
-        job(Path(folder) / f"job{i}", duration, plots=False, experiment="handwritten-loop")
+        job(Path(folder) / f"job{i}", duration, plots=False)
+
+
+def _store(folder: Path, experiment: str) -> None:
+    """MLflow's store ``folder/mlflow.db`` and ``experiment`` for the runs that follow."""
+    import mlflow
+
+    folder.mkdir(parents=True, exist_ok=True)
+    mlflow.set_tracking_uri(f"sqlite:///{(folder / 'mlflow.db').resolve()}")
+    mlflow.set_experiment(experiment)
 
 
 if __name__ == "__main__":
