@@ -28,6 +28,27 @@ import pytest  # noqa: E402 - after the BLAS threads are set
 from helpers import Runner  # noqa: E402 - after the BLAS threads are set (helpers imports NumPy)
 
 
+def pytest_configure(config) -> None:
+    """Under xdist, the controller starts the session's warm interpreter for CLI launches in the
+    background (:mod:`forked`), where the tests to run launch any: one for all the workers."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    files = [p for arg in (config.args or ["tests"]) for p in _test_files(Path(arg.split("::")[0]))]
+    if any(("cli(" in text or "Forked(" in text) for text in (p.read_text() for p in files)):
+        from forked import Zygote
+
+        Zygote.share()
+
+
+def _test_files(path: Path) -> list[Path]:
+    return sorted(path.glob("**/test_*.py")) if path.is_dir() else [path] if path.suffix == ".py" else []
+
+
+def pytest_unconfigure(config) -> None:
+    if "forked" in sys.modules:
+        sys.modules["forked"].Zygote.stop()
+
+
 @pytest.hookimpl(optionalhook=True)  # (xdist's hook: the suite runs without xdist too, -p no:xdist)
 def pytest_xdist_auto_num_workers(config) -> int:
     """``-n auto``: one worker more than the cores. A part of the suite waits (the live-device sessions

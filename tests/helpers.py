@@ -112,12 +112,23 @@ def as_typed(argv: list[str]) -> list[str]:
     return [str(script) if script.exists() else shutil.which(argv[0]) or argv[0], *argv[1:]]
 
 
-def cli(*args: str, cwd: Path, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
-    """``python -m pipeline ...`` as a user types it."""
+def cli_env(env: dict | None = None) -> dict:
+    """The environment of a launch: this one's, without MLFLOW_TRACKING_URI unless ``env`` gives it."""
     full_env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     full_env.update(env or {})
-    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=full_env, capture_output=True, text=True,
-                          timeout=timeout)
+    return full_env
+
+
+def cli(*args: str, cwd: Path, env: dict | None = None, timeout: float = 300,
+        fresh: bool = False) -> subprocess.CompletedProcess:
+    """``python -m pipeline ...`` as a user types it, in a process of its own: forked from the
+    worker's warm interpreter (:mod:`forked`), or with ``fresh`` a new interpreter."""
+    if fresh:
+        return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=cli_env(env), capture_output=True,
+                              text=True, timeout=timeout)
+    import forked
+
+    return forked.run(args[0], *args[1:], cwd=cwd, env=cli_env(env), timeout=timeout)
 
 
 def ideal_usm_case(theta_star=(40.0, 0.05, 150.0)):

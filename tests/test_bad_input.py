@@ -242,12 +242,8 @@ def test_a_command_line_callable_is_refused_before_hydra_runs_anything(override)
 
 @pytest.mark.cli
 def test_a_callback_added_on_the_command_line_never_runs(tmp_path):
-    import subprocess
-    import sys
-
     (tmp_path / "a").write_text("data")
-    res = subprocess.run([sys.executable, "-m", "pipeline", "+hydra.callbacks.x={_target_:shutil.copyfile,src:a,dst:b}"],
-                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    res = cli("pipeline", "+hydra.callbacks.x={_target_:shutil.copyfile,src:a,dst:b}", cwd=tmp_path, timeout=120)
     assert res.returncode == 1 and not (tmp_path / "b").exists()
     assert res.stderr.strip() == "error: hydra.callbacks.x: the run's callbacks cannot be changed from the command line"
 

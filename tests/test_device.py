@@ -11,16 +11,19 @@ timing on a quiet machine (deadline misses at 100 Hz, the time from a fault to t
 from __future__ import annotations
 
 import csv
+import os
 import signal
 import subprocess
 import threading
 import time
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from helpers import as_typed, wait_for
+from forked import Forked
+from helpers import wait_for
 
 TS = 0.01  # 100 Hz
 #: A short VRFT session on the DC motor at its operating point (20 -> 30 rpm), on the emulator and on the simulator.
@@ -133,8 +136,10 @@ def test_frit_rls_tunes_online_in_real_time_on_the_emulated_motor(run):
 @contextmanager
 def emulator_process(*args: str, log=None, serve=("--serial", "socket://127.0.0.1:0")):
     """``ddtune-emulate plant=dc_motor … --serial socket://127.0.0.1:0`` as a user starts it:
-    its URL (the emulator's own process: its log's times are not delayed by the test's threads)."""
-    emu = subprocess.Popen([*as_typed(["ddtune-emulate"]), "plant=dc_motor", "plant.noise_std_rpm=0", *serve, *args, *(["--log", str(log)] if log else [])], stdout=subprocess.PIPE, text=True)
+    its URL (the emulator's own process, forked from the warm interpreter: its log's times are not
+    delayed by the test's threads)."""
+    emu = Forked(None, "plant=dc_motor", "plant.noise_std_rpm=0", *serve, *args, *(["--log", str(log)] if log else []),
+                 script="ddtune-emulate", cwd=Path.cwd(), env=dict(os.environ), stdout=subprocess.PIPE)
     try:
         line = emu.stdout.readline()
         assert line.startswith(f"serving dc_motor on {serve[1].split(':')[0]}"), line
@@ -261,10 +266,9 @@ def test_ctrl_c_sends_the_safe_input_and_the_run_is_killed_not_running(tmp_path,
 
     log = tmp_path / "requests.csv"
     with emulator_process(log=log) as url:
-        job = subprocess.Popen([*as_typed(["python"]), "-m", "pipeline", *device(url), *VRFT, "data.duration=30",
-                                f"tracking.root={store}", "hydra.run.dir=run"], cwd=tmp_path, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True,
-                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+        job = Forked("pipeline", *device(url), *VRFT, "data.duration=30", f"tracking.root={store}", "hydra.run.dir=run",
+                     cwd=tmp_path, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                     sigint_ignored=True)
         assert wait_for(lambda: log.exists() and sum(1 for _ in open(log)) > 300, 60, 0.05)
         sent = time.time()
         job.send_signal(signal.SIGINT)
@@ -318,7 +322,7 @@ def test_the_documented_sessions_run_against_the_emulators_the_document_starts(s
     procs = []
     try:
         for argv in emulators:
-            proc = subprocess.Popen(as_typed(argv), stdout=subprocess.PIPE, text=True)
+            proc = Forked(None, *argv[1:], script=argv[0], cwd=Path.cwd(), env=dict(os.environ), stdout=subprocess.PIPE)
             procs.append(proc)
             assert proc.stdout.readline().startswith("serving "), argv
         sessions = [c for c in DEVICE if any(f"plant.url={u}" in " ".join(c) for u in ("socket://127.0.0.1:5555",

@@ -15,18 +15,17 @@ from pathlib import Path
 
 import pytest
 
-from helpers import ROOT, cli, wait_for
+from forked import Forked
+from helpers import ROOT, cli, cli_env, wait_for
 
 QUICK = ("plant=g1", "method=vrft", "data.duration=5", "plots=false")
 #: A job long enough to interrupt: V-Tiger's swarm for a few seconds.
 LONG = ("plant=g1", "method=vtiger", "data.duration=60", "optimiser.iters=4000", "plots=false")
 
 
-def launch(*args: str, cwd: Path, env: dict | None = None) -> subprocess.Popen:
-    full = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
-    full.update(env or {})
-    return subprocess.Popen([sys.executable, "-m", "pipeline", *args], cwd=cwd, env=full, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+def launch(*args: str, cwd: Path, env: dict | None = None) -> Forked:
+    """``python -m pipeline ARGS`` started, its output piped (a process forked from the warm interpreter)."""
+    return Forked("pipeline", *args, cwd=cwd, env=cli_env(env), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
 def runs(db: Path) -> list[tuple[str, str]]:
