@@ -374,11 +374,14 @@ def test_online_method_on_recorded_data(run, capsys):
 
 @pytest.mark.cli
 def test_cli_unknown_option_and_one_line_error(tmp_path):
-    res = cli("pipeline", "plant=g42", cwd=tmp_path)
-    assert res.returncode == 1
+    """In a new interpreter, as typed, and forked from the suite's warm one (tests/forked.py, which
+    the other CLI tests use): the same line, exit status and stdout."""
     options = ", ".join(sorted(p.stem for p in (ROOT / "conf" / "plant").glob("*.yaml")))
-    assert res.stderr.strip().splitlines()[-1] == (f"error: plant=g42: no such option of plant (did you mean plant=g4?); "
-                                                   f"its options are {options}")
+    fresh, forked = (cli("pipeline", "plant=g42", cwd=tmp_path, fresh=new) for new in (True, False))
+    assert fresh.returncode == 1
+    assert fresh.stderr == (f"error: plant=g42: no such option of plant (did you mean plant=g4?); "
+                            f"its options are {options}\n")
+    assert (forked.returncode, forked.stdout, forked.stderr) == (fresh.returncode, fresh.stdout, fresh.stderr)
 
 
 @pytest.mark.parametrize("typed, said", [
