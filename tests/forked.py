@@ -2,9 +2,10 @@
 
 Most of a short CLI run is its imports: MLflow, SciPy, Hydra and pandas are about 3.5 s of CPU of the
 5 s a small VRFT run takes. The suite's CLI tests check what a user sees of a process (its exit status,
-stdout and stderr, files, runs, and how it takes a signal), not how it imports. So each test process
-keeps one *zygote*: an interpreter started as ``python -c``, with the project's modules and their
-libraries imported and nothing run.
+stdout and stderr, files, runs, and how it takes a signal), not how it imports. So the test session
+keeps one *zygote* (the xdist controller starts it for its workers; without xdist, the test process
+starts its own on first use): an interpreter started as ``python -c``, with the project's modules and
+their libraries imported and nothing run.
 
 Each launch forks the zygote. The child takes the test's cwd, environment, argv and pipes. Then it runs
 ``python -m MODULE`` as the interpreter does (:func:`runpy._run_module_as_main`), or a console script as

@@ -122,7 +122,7 @@ def cli_env(env: dict | None = None) -> dict:
 def cli(*args: str, cwd: Path, env: dict | None = None, timeout: float = 300,
         fresh: bool = False) -> subprocess.CompletedProcess:
     """``python -m pipeline ...`` as a user types it, in a process of its own: forked from the
-    worker's warm interpreter (:mod:`forked`), or with ``fresh`` a new interpreter."""
+    session's warm interpreter (:mod:`forked`), or with ``fresh`` a new interpreter."""
     if fresh:
         return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=cli_env(env), capture_output=True,
                               text=True, timeout=timeout)
