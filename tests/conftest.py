@@ -33,6 +33,8 @@ def pytest_configure(config) -> None:
     background (:mod:`forked`), where the tests to run launch any: one for all the workers."""
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
+    if "not cli" in (config.option.markexpr or ""):  # (a test that forks all the same starts its own)
+        return
     files = [p for arg in (config.args or ["tests"]) for p in _test_files(Path(arg.split("::")[0]))]
     if any(("cli(" in text or "Forked(" in text) for text in (p.read_text() for p in files)):
         from forked import Zygote
