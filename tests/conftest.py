@@ -46,11 +46,6 @@ def _test_files(path: Path) -> list[Path]:
     return sorted(path.glob("**/test_*.py")) if path.is_dir() else [path] if path.suffix == ".py" else []
 
 
-def pytest_unconfigure(config) -> None:
-    if "forked" in sys.modules:
-        sys.modules["forked"].Zygote.stop()
-
-
 @pytest.hookimpl(optionalhook=True)  # (xdist's hook: the suite runs without xdist too, -p no:xdist)
 def pytest_xdist_auto_num_workers(config) -> int:
     """``-n auto``: one worker more than the cores. A part of the suite waits (the live-device sessions
