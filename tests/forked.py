@@ -28,6 +28,7 @@ import json
 import os
 import select
 import selectors
+import shutil
 import signal
 import socket
 import subprocess
@@ -168,6 +169,8 @@ class Zygote:
         import atexit
         import tempfile
 
+        if cls._proc is not None:  # (this process's earlier one, gone)
+            cls.stop()
         short = "/tmp" if os.path.isdir("/tmp") else None  # (a socket's path holds at most 107 bytes)
         folder = Path(tempfile.mkdtemp(prefix="ddtune-zygote-", dir=short))
         cls._path = str(folder / "sock")
@@ -209,9 +212,12 @@ class Zygote:
 
     @classmethod
     def stop(cls) -> None:
-        if cls._proc is not None and cls._proc.poll() is None:
+        if cls._proc is None:
+            return
+        if cls._proc.poll() is None:
             cls._proc.kill()
             cls._proc.wait(30)  # (reaped, so that its CPU and its children's count in this process's)
+        shutil.rmtree(Path(cls._path).parent, ignore_errors=True)  # (its socket and log: nothing left in /tmp)
 
 
 class Forked:

@@ -56,6 +56,31 @@ def test_mvrft_d_cost_is_minimal_at_the_true_parameters():
     assert res.params["a"] == pytest.approx(30.0, abs=0.05)
 
 
+def test_the_batched_cost_equals_eq_2_written_one_candidate_at_a_time():
+    """The benchmark's reference (``pipeline.tools.naive``: eq (2) by lfilter and np.roots, one
+    candidate per call, CMA-ES through cma's own loop and bounds) gives the batched cost's numbers,
+    the same penalty for an unstable C⁻¹, and finds the same optimum."""
+    from pipeline.tools.naive import PENALTY, cmaes_per_candidate, mvrft_d_cost
+
+    plant, g, c, m, exp = ideal_usm_case()
+    method = ModifiedVRFTD(m, a_bounds=[0, 90])
+    problem = method.problem(exp, c, np.array([4.0, 0.1, 1.0]))
+    sig, box = method.signals(exp, c), method.resolve_bounds(c)
+    one = mvrft_d_cost(sig.u, sig.e_bar, c)
+    rng = np.random.default_rng(1)
+    xs = box.lb + (box.ub - box.lb) * rng.random((300, 4))
+    xs[::3, 2] *= -1  # (a negative KD: C's zeros leave the unit circle for many of them)
+    batched = problem.cost(xs)
+    naive = np.array([one(x) for x in xs])
+    unstable = batched >= PENALTY
+    assert 10 < unstable.sum() < 290
+    np.testing.assert_array_equal(naive >= PENALTY, unstable)
+    np.testing.assert_allclose(naive[~unstable], batched[~unstable], rtol=1e-12)
+    x, j, n_evals = cmaes_per_candidate(one, problem.x0, box.lb, box.ub)
+    np.testing.assert_allclose(x, [40.0, 0.05, 150.0, 30.0], rtol=2e-3)
+    assert j < 1e-12 and n_evals > 100
+
+
 def test_mvrft_d_validation_runs_the_compensator(run):
     """The tuned loop is PID -> D^_a -> plant; on the ideal plant it follows M almost exactly."""
     doc, out = run("plant=usm_load", "method=mvrft_d", "plant.ideal=true", "plant.dead_zone_pos=20",

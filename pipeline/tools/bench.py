@@ -14,8 +14,9 @@ Figures:
 * the CPU of that run against :mod:`pipeline.tools.handwritten`, the same job written by hand as
   a short script (target ≤ 1.15×), with and without the prediction, and where the run's CPU goes;
 
-* the M-VRFT-D tune stage of Table 1's Case 1 (target ≤ 0.1 s; the paper: 41.8 s in MATLAB) and the
-  whole Table-1 sweep with the joblib launcher on 2 workers (target ≤ 30 s).
+* the M-VRFT-D tune stage of Table 1's Case 1 (target ≤ 0.1 s; the paper: 41.8 s in MATLAB), the
+  same stage written one candidate at a time (:mod:`pipeline.tools.naive`; target: the batched stage
+  ≥ 100× faster) and the whole Table-1 sweep with the joblib launcher on 2 workers (target ≤ 30 s).
 
 * the online FRIT-RLS run of the 1-DOF preset, compiled (numba, target ≥ 1000× real time) and in
   Python (target ≥ 100×), with their SSE (equal);
@@ -65,6 +66,7 @@ from pipeline.stages.prediction import predict
 from pipeline.stages.prefilter import prefilter
 from pipeline.stages.tune import tune_offline
 from pipeline.stages.validate import validate
+from pipeline.tools import naive
 from pipeline.tools.bench_device import device_sessions
 from pipeline.tools.bench_loops import frit_rls_online, nonlinear_loops
 from plants.linear import LinearPlant
@@ -140,8 +142,13 @@ def mvrft_d_case1(repeat: int = 5) -> list[tuple[str, str, str]]:
     results = []
     t_best = _best_of(lambda: results.append(method.tune(exp, c, CMAES(seed=0), np.array([4.0, 0.1, 1.0]))), repeat)
     res = results[-1]
+    t_naive = _best_of(lambda: results.append(naive.tune(method, exp, c, np.array([4.0, 0.1, 1.0]))), 3)
+    _, j_naive, n_naive = results[-1]
     return [("M-VRFT-D tune, Case 1 (N = 2000)", f"{t_best:.3f} s ({len(res.history)} generations, "
-             f"{res.n_evals} evaluations)", "≤ 0.1 s (paper: 41.8 s in MATLAB)")]
+             f"{res.n_evals} evaluations)", "≤ 0.1 s (paper: 41.8 s in MATLAB)"),
+            ("the same stage one candidate at a time (cma's own loop and bounds, lfilter per candidate)",
+             f"{t_naive:.3f} s ({n_naive} evaluations; J {j_naive:.6g} against {res.metrics['J_mvrft_d']:.6g}): "
+             f"the batched stage {t_naive / t_best:.1f}× faster", "≥ 100×")]
 
 
 def table1_sweep() -> list[tuple[str, str, str]]:
