@@ -32,8 +32,9 @@ Figures:
   executor, each on 2 workers: jobs per second, the wall-clock overhead beyond the jobs' own
   compute (``total_time_s``), i.e. (wall × workers − Σ compute) / jobs, and the CPU per job beyond
   the hand-written loop's per run (the same jobs one after another in one process:
-  :func:`pipeline.tools.handwritten.loop`); target ≤ 0.3 s on joblib and Ray (``--jobs`` sets the
-  size).
+  :func:`pipeline.tools.handwritten.loop`); target ≤ 0.3 s on joblib and Ray, each run as typed and
+  without the prediction, which the loop does not do (``--jobs`` sets the size;
+  :mod:`pipeline.tools.bench_launchers`).
 
 Later issues append their figures to :data:`BENCHMARKS`.
 """
@@ -46,7 +47,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 
 from methods.core.controllers import pid
@@ -68,6 +69,7 @@ from pipeline.stages.tune import tune_offline
 from pipeline.stages.validate import validate
 from pipeline.tools import naive
 from pipeline.tools.bench_device import device_sessions
+from pipeline.tools.bench_launchers import LAUNCHERS, launcher_overhead
 from pipeline.tools.bench_loops import frit_rls_online, nonlinear_loops
 from plants.linear import LinearPlant
 from plants.usm import UltrasonicMotor
@@ -275,78 +277,6 @@ def prediction_cost(repeat: int = 3) -> list[tuple[str, str, str]]:
     return rows
 
 
-#: The launchers of the seed study, each on 2 workers.
-LAUNCHERS = {
-    "joblib": ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"],
-    "ray (private)": ["hydra/launcher=ray", "hydra.launcher.ray.init.num_cpus=2"],
-    "submitit_local": ["hydra/launcher=submitit_local", "hydra.sweeper.max_batch_size=2"],
-}
-
-
-def launcher_overhead(jobs: int = 200, workers: int = 2, only: Sequence[str] | None = None
-                      ) -> list[tuple[str, str, str]]:
-    """A VRFT seed study per launcher (``only``: these of :data:`LAUNCHERS`): its wall time against
-    the summed compute of its jobs, and its CPU per job against the hand-written loop's per run
-    (:func:`pipeline.tools.handwritten.loop`: the same jobs one after another in one process, each
-    its own experiment, VRFT, validation, files and MLflow run; the loop's imports counted too, as
-    the sweep's launcher's and workers' are). CPU is the machine's while each runs: run it on a
-    quiet machine."""
-    import json
-    import os
-
-    rows = []
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
-    env.pop("MLFLOW_TRACKING_URI", None)
-    with tempfile.TemporaryDirectory() as tmp:
-        before = _machine_cpu()
-        subprocess.run([sys.executable, "-m", "pipeline.tools.handwritten", "--loop", str(jobs), tmp], check=True,
-                       capture_output=True)
-        loop_cpu = (_machine_cpu() - before) / jobs
-    rows.append((f"hand-written loop of the {jobs} jobs in one process, CPU", f"{loop_cpu:.2f} s/run", ""))
-    for name, extra in LAUNCHERS.items():
-        if only and name.split(" ")[0] not in only:
-            continue
-        with tempfile.TemporaryDirectory() as tmp:
-            cwd = Path(tmp)
-            cmd = [sys.executable, "-m", "pipeline", "-m", "plant=g1", "method=vrft", "data.duration=5",
-                   "plots=false", f"seed=range({jobs})", *extra]
-            before = _machine_cpu()
-            t0 = time.perf_counter()
-            res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
-            wall = time.perf_counter() - t0
-            cpu = (_machine_cpu() - before) / jobs  # (the launcher, its workers, Ray's daemons)
-            docs = [json.loads(p.read_text()) for p in cwd.glob("outputs/multirun/*/*/*/summary.json")]
-            if res.returncode != 0 or len(docs) != jobs:
-                rows.append((f"{jobs}-job seed study, {name}", f"failed ({len(docs)} summaries): "
-                             f"{(res.stderr.strip().splitlines() or [''])[-1][:200]}", ""))
-                continue
-            compute = sum(d["metrics"]["total_time_s"] for d in docs)
-            overhead = (wall * workers - compute) / jobs
-            target = "≤ 0.3 s/job" if name != "submitit_local" else ""
-            rows.append((f"{jobs}-job VRFT seed study, {name} ({workers} workers)",
-                         f"{wall:.1f} s, {jobs / wall:.1f} jobs/s; compute {compute:.1f} s; overhead "
-                         f"{overhead:.2f} s/job; wall / (compute / {workers}) = {wall * workers / compute:.1f}×", ""))
-            rows.append((f"{jobs}-job VRFT seed study, {name}: CPU per job beyond the hand-written loop's per run",
-                         f"{cpu - loop_cpu:.2f} s/job ({cpu:.2f} s/job against {loop_cpu:.2f} s/run)", target))
-    return rows
-
-
-def _machine_cpu() -> float:
-    """Busy CPU seconds of the whole machine (Linux's /proc/stat), else of this process's children
-    that have been waited for. A sweep's processes are not all this process's descendants that it
-    waits for (Ray's workers are the raylet's), so the launchers' figures take the machine's: they
-    are right on a quiet machine."""
-    import os
-
-    try:
-        with open("/proc/stat") as f:
-            v = [int(x) for x in f.readline().split()[1:9]]
-    except (OSError, ValueError):
-        return _children_cpu()
-    user, nice, system, _idle, _iowait, irq, softirq, _steal = v  # (a hypervisor's steal is no one's work here)
-    return (user + nice + system + irq + softirq) / os.sysconf("SC_CLK_TCK")
-
-
 def _children_cpu() -> float:
     """CPU seconds (user + system) of this process's children that have been waited for."""
     import resource
@@ -359,7 +289,7 @@ def _children_cpu() -> float:
 DURATION = {"vrft": "10 s", "end_to_end": "30 s", "single_run": "1 min", "mvrft_d": "1 min", "table1": "3 min",
             "vtiger": "1 min", "frit_rls": "20 s", "loops": "10 s",
             "prediction": "30 s", "device": "1 min (real time, against the emulator)",
-            "launchers": "15-25 min (200 jobs on 3 launchers)"}
+            "launchers": "20-30 min (200 jobs on 3 launchers, twice on 2 of them)"}
 
 BENCHMARKS: list[tuple[str, Callable[[], list[tuple[str, str, str]]], bool]] = [
     ("vrft", vrft_scaling, False),
