@@ -357,3 +357,32 @@ def test_the_emulator_refuses_bad_input_in_one_line(capsys, argv, message):
     assert main(argv) == 1
     err = capsys.readouterr().err.strip()
     assert err.startswith(message) and "\n" not in err, err
+
+
+@pytest.mark.cli
+def test_a_benchmark_session_the_device_aborts_is_its_row_and_a_failing_benchmark_its_own(monkeypatch, capsys):
+    """``ddtune-bench --only device`` on a machine too busy for 100 Hz: a session the plant aborts
+    (here an emulator that stops answering) is its row's value, the watchdog's reason in it, and
+    the other figures still print; a benchmark that raises is a "not measured" row and exit 1."""
+    from contextlib import contextmanager as cm
+
+    from pipeline.tools import bench, bench_device
+
+    @cm
+    def stopping(*args, log=None):  # (the bench's emulator, forked, answering 50 requests)
+        with emulator_process("--stop-after=50", log=log, serve=args[-2:]) as url:
+            yield url
+
+    monkeypatch.setattr(bench_device, "_emulator", stopping)
+    label, value, target = bench_device._serial_loop(["plant=dc_motor"])
+    assert label.startswith("closed loop on the serial emulator") and target == "< 1 %"
+    assert value.startswith("aborted: plant.watchdog_s: ") and "too busy for 100 Hz" in value, value
+
+    def broken():
+        raise RuntimeError("the emulator did not start")
+
+    monkeypatch.setattr(bench, "BENCHMARKS", [("vrft", broken, False), ("loops", lambda: [("a", "1", "")], False)])
+    assert bench.main(["--only", "vrft", "loops"]) == 1
+    out, err = capsys.readouterr()
+    assert "| vrft benchmark | not measured: RuntimeError: the emulator did not start |  |" in out
+    assert "| a | 1 |  |" in out and "error: the vrft benchmark failed (in the table)" in err

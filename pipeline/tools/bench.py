@@ -51,6 +51,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from methods.core.controllers import pid
+from methods.core.errors import one_line
 from methods.core.experiment import Experiment
 from methods.mvrft import ModifiedVRFTD
 from methods.optim.cmaes import CMAES
@@ -319,10 +320,19 @@ def main(argv=None) -> int:
     print("benchmarks: " + ", ".join(f"{name} (~{DURATION[name]})" for name, _ in chosen)
           + "; every figure prints as it is measured", file=sys.stderr, flush=True)
     print("| figure | value | target |\n|---|---|---|")
+    failed = []
     for name, fn in chosen:
-        for row in (fn(jobs=args.jobs, only=args.launchers) if name == "launchers" else fn()):
+        try:  # (one benchmark's failure is its row; the others still run)
+            rows = fn(jobs=args.jobs, only=args.launchers) if name == "launchers" else fn()
+        except Exception as err:  # noqa: BLE001 - reported, and the exit status says so
+            failed.append(name)
+            rows = [(f"{name} benchmark", f"not measured: {one_line(err)}", "")]
+        for row in rows:
             print("| " + " | ".join(row) + " |", flush=True)
-    return 0
+    if failed:
+        print(f"error: the {', '.join(failed)} benchmark{'s' if len(failed) > 1 else ''} failed (in the table)",
+              file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
