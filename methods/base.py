@@ -131,7 +131,9 @@ class OfflineMethod(Method, ABC):
 
     def tune(self, data: Experiment, controller: LinearController, solver: Solver,
              theta0: np.ndarray | None = None, progress: Progress | None = None) -> TuningResult:
-        """Problem → ``solver`` → tuned controller, timed; θ0 = 0 when the experiment had no initial controller."""
+        """Problem → ``solver`` → tuned controller, timed (after :meth:`Solver.prepare`); θ0 = 0 when the
+        experiment had no initial controller."""
+        solver.prepare()
         t0 = time.perf_counter()
         x0 = np.zeros(controller.n_params) if theta0 is None else np.asarray(theta0, dtype=float)
         problem = self.problem(data, controller, x0)

@@ -219,16 +219,20 @@ def test_readme_worked_example_of_a_new_method(tmp_path, monkeypatch, store):
 
 def test_a_run_without_plots_imports_neither_python_control_nor_matplotlib():
     """python-control (which imports matplotlib.pyplot) and matplotlib cost a plots=false run a third
-    of its imports: the run's path samples and realises with SciPy, and plots import matplotlib."""
+    of its imports: the run's path samples and realises with SciPy, and plots import matplotlib.
+    The same for the main job (M-VRFT-D by CMA-ES: ``cma`` imports pyplot unless kept from it),
+    after which pyplot still imports."""
     code = ("import sys\nfrom pipeline import config\nfrom pipeline.stages.execute import execute\n"
             "from pipeline.stages.state import JobState\n"
             "from pathlib import Path\n"
-            "run = config.load(['plant=g1', 'method=vrft', 'plots=false', 'tracking.enabled=false', 'data.duration=10'])\n"
-            "job = JobState()\nexecute(run, Path('.'), job)\nassert job.validation is not None\n"
-            "print(sorted({m.split('.')[0] for m in sys.modules} & {'control', 'matplotlib'}))")
+            "for overrides in (['plant=g1', 'method=vrft', 'data.duration=10'], []):\n"
+            "    run = config.load([*overrides, 'plots=false', 'tracking.enabled=false'])\n"
+            "    job = JobState()\n    execute(run, Path('.'), job)\n    assert job.validation is not None\n"
+            "    print(sorted({m.split('.')[0] for m in sys.modules} & {'control', 'matplotlib'}), 'cma' in sys.modules)\n"
+            "import matplotlib.pyplot\nprint(matplotlib.pyplot.__name__)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.strip().splitlines()[-1] == "[]"
+    assert out.stdout.strip().splitlines()[-3:] == ["[] False", "[] True", "matplotlib.pyplot"], out.stdout
 
 
 def test_blas_runs_one_thread_unless_the_environment_says_otherwise():

@@ -112,3 +112,36 @@ def test_solvers_refuse_what_they_cannot_solve():
         CMAES().solve(iv)
     np.testing.assert_allclose(LeastSquares().solve(Problem("vrft", ("a", "b"), np.zeros(2), regression=iv.regression)).x,
                                [0.5, 0.2])
+
+
+@pytest.mark.parametrize("solver", ["cmaes", "pso"])
+def test_the_tune_time_starts_after_the_solvers_library_is_imported(solver, monkeypatch):
+    """``tune_time_s`` is the tuning's: the solver's library (cma imports matplotlib's pyplot) is
+    imported by :meth:`Solver.prepare` before the stage's clock starts, and ``prepare`` imports it."""
+    import sys
+
+    import methods.base
+    from methods.core.controllers import pid
+    from methods.core.experiment import Experiment
+    from methods.mvrft import ModifiedVRFT
+    from methods.optim.pso import PSO
+
+    make = {"cmaes": lambda: CMAES(seed=0, max_iter=3), "pso": lambda: PSO(n_particles=4, iters=2, seed=0)}[solver]
+    library = {"cmaes": "cma", "pso": "pyswarms.single"}[solver]
+    monkeypatch.delitem(sys.modules, library, raising=False)  # (imported again, as a new process does)
+    make().prepare()
+    assert library in sys.modules
+
+    events, clock = [], methods.base.time.perf_counter
+    monkeypatch.setattr(methods.base.time, "perf_counter", lambda: events.append("clock") or clock())
+    s = make()
+    prepare = s.prepare
+    monkeypatch.setattr(s, "prepare", lambda: events.append("prepare") or prepare())
+    ts, n = 1e-3, 400
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal(n)
+    c = pid(ts, form="velocity", bounds={"lb": [0, 0, 0], "ub": [400, 4, 2000]})
+    exp = Experiment(ts=ts, t=np.arange(n) * ts, r=u, u=u, y=np.cumsum(u) * ts)
+    res = ModifiedVRFT({"num": [1.0], "den": [0.01, 1.0]}).tune(exp, c, s, np.array([4.0, 0.1, 1.0]))
+    assert events[:2] == ["prepare", "clock"] and events.count("prepare") == 1, events
+    assert res.tune_time_s > 0

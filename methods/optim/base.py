@@ -97,6 +97,12 @@ class Solver(ABC):
     def __init__(self, seed: int = 0):
         self.seed = checks.whole(seed, "seed", 0)
 
+    def prepare(self) -> None:
+        """Import the library :meth:`solve` runs on, before the tune stage's clock starts: its time
+        (``tune_time_s``) is the tuning's, not the import's (``cma`` imports matplotlib's pyplot:
+        about 0.8 s)."""
+        return None  # (least squares and no search import nothing of their own)
+
     def solve(self, problem: Problem, progress: Progress | None = None) -> OptimResult:
         """Solve ``problem``: the fixed parameters (lb = ub) are held, the others searched."""
         free = problem.restrict()

@@ -9,12 +9,44 @@ Each generation's population is evaluated in one call of the batch cost.
 
 from __future__ import annotations
 
+import sys
+import warnings
+from types import ModuleType
+
 import numpy as np
 
 from methods.core import checks
 from methods.core.errors import ConfigError
 from methods.core.problem import Problem, finite_costs
 from methods.optim.base import OptimResult, Progress, ProgressLog, Solver
+
+
+def import_cma() -> ModuleType:
+    """``cma``, without the matplotlib it would import for nothing.
+
+    The package imports ``cma.s``, shortcuts for interactive use that import ``matplotlib.pyplot``
+    (about 0.8 s) inside ``try``/``except ImportError``; its other uses of matplotlib are imports
+    inside its plotting functions. The solver plots nothing, and a run that draws imports pyplot
+    itself. So what of matplotlib is not imported yet is made unimportable while ``cma`` imports
+    (``sys.modules[name] = None``), and importable again afterwards: only ``cma.s``'s plotting
+    shortcuts are missing from ``cma`` then.
+    """
+    if "cma" in sys.modules:
+        import cma
+
+        return cma
+    blocked = [name for name in ("matplotlib", "matplotlib.pyplot") if name not in sys.modules]
+    for name in blocked:
+        sys.modules[name] = None  # type: ignore[assignment]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # (cma's "Could not import matplotlib.pyplot")
+            import cma
+    finally:
+        for name in blocked:
+            if name in sys.modules and sys.modules[name] is None:
+                del sys.modules[name]
+    return cma
 
 
 class CMAES(Solver):
@@ -45,8 +77,11 @@ class CMAES(Solver):
         self.tolfun = checks.nonnegative(tolfun, "tolfun")
         self.tolx = checks.nonnegative(tolx, "tolx")
 
+    def prepare(self) -> None:
+        import_cma()
+
     def _solve(self, problem: Problem, progress: Progress | None) -> OptimResult:
-        import cma
+        cma = import_cma()
 
         cost, bounds = problem.batch_cost(self.name), problem.bounds
         x0 = np.asarray(problem.x0, dtype=float)

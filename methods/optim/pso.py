@@ -45,6 +45,10 @@ class PSO(Solver):
         self.iters = checks.whole(iters, "iters", 1, checks.LIMITS["iterations"])
         self.options = {key: checks.nonnegative(value, key) for key, value in (("c1", c1), ("c2", c2), ("w", w))}
 
+    def prepare(self) -> None:
+        os.environ.setdefault("LOG_CFG", str(LOG_CFG))
+        import pyswarms.single  # noqa: F401 - imported for its time only, before the stage's clock
+
     def _solve(self, problem: Problem, progress: Progress | None) -> OptimResult:
         bounds = problem.bounds
         x0 = np.asarray(problem.x0, dtype=float)
