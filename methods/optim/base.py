@@ -98,9 +98,8 @@ class Solver(ABC):
         self.seed = checks.whole(seed, "seed", 0)
 
     def prepare(self) -> None:
-        """Import the library :meth:`solve` runs on, before the tune stage's clock starts: its time
-        (``tune_time_s``) is the tuning's, not the import's (``cma`` imports matplotlib's pyplot:
-        about 0.8 s)."""
+        """Import the library :meth:`solve` runs on (``cma``, ``pyswarms``) before the tune stage's
+        clock starts: the stage's time (``tune_time_s``) is the tuning's, not the import's."""
         return None  # (least squares and no search import nothing of their own)
 
     def solve(self, problem: Problem, progress: Progress | None = None) -> OptimResult:
