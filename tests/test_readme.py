@@ -156,7 +156,9 @@ def test_documented_sweeps_and_side_commands_run_as_written(tmp_path):
         if command in SINGLE or command in DEVICE or any(c in command for c in CLUSTER):
             continue  # (the device sessions run against the emulators their document starts: test_device.py)
         before = set((tmp_path / "outputs").glob("multirun/*/*/summary.csv"))
-        res = subprocess.run(as_typed(command), cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
+        long = command == ["ddtune-bench"]  # (25-35 min alone: 200-job studies on three launchers; more beside others)
+        res = subprocess.run(as_typed(command), cwd=tmp_path, env=env, capture_output=True, text=True,
+                             timeout=5400 if long else 1800)
         assert res.returncode == 0, (" ".join(command), res.stderr[-2000:])
         assert_shown(command, res.stdout)
         if command in SWEEPS:  # (a verdict other than improved is stated beside the sweep, with its reason)
