@@ -174,11 +174,13 @@ class Zygote:
         short = "/tmp" if os.path.isdir("/tmp") else None  # (a socket's path holds at most 107 bytes)
         folder = Path(tempfile.mkdtemp(prefix="ddtune-zygote-", dir=short))
         cls._path = str(folder / "sock")
+        first = cls._proc is None
         with open(folder / "log", "w") as log:  # (the zygote's own errors)
             cls._proc = subprocess.Popen(
                 [sys.executable, "-c", _MAIN.format(tests=str(ROOT / "tests"), path=cls._path)], cwd=ROOT,
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log)
-        atexit.register(cls.stop)
+        if first:  # (one handler stops whichever zygote is this process's at exit)
+            atexit.register(cls.stop)
 
     @classmethod
     def _ready(cls, timeout: float = 300) -> str:

@@ -360,7 +360,8 @@ def test_the_emulator_refuses_bad_input_in_one_line(capsys, argv, message):
 
 
 @pytest.mark.cli
-def test_a_benchmark_session_the_device_aborts_is_its_row_and_a_failing_benchmark_its_own(monkeypatch, capsys):
+def test_a_benchmark_session_the_device_aborts_is_its_row_and_a_failing_benchmark_its_own(monkeypatch, capsys,
+                                                                                          tmp_path):
     """``ddtune-bench --only device`` on a machine too busy for 100 Hz: a session the plant aborts
     (here an emulator that stops answering) is its row's value, the watchdog's reason in it, and
     the other figures still print; a benchmark that raises is a "not measured" row and exit 1."""
@@ -374,9 +375,13 @@ def test_a_benchmark_session_the_device_aborts_is_its_row_and_a_failing_benchmar
             yield url
 
     monkeypatch.setattr(bench_device, "_emulator", stopping)
-    label, value, target = bench_device._serial_loop(["plant=dc_motor"])
-    assert label.startswith("closed loop on the serial emulator") and target == "< 1 %"
+    label, value, target = bench_device._row("serial", lambda: bench_device._motor_misses(bench_device.SERIAL, 10.0))
+    assert (label, target) == ("serial", "< 1 %")
     assert value.startswith("aborted: plant.watchdog_s: ") and "too busy for 100 Hz" in value, value
+    # the Ctrl-C session aborted before its interrupt (due 2 s in): the interrupt is cancelled, none arrives later
+    _, value, _ = bench_device._row("Ctrl-C", lambda: bench_device._ctrl_c_ms(tmp_path))
+    assert value.startswith("aborted: plant.watchdog_s: "), value
+    time.sleep(2.2)
 
     def broken():
         raise RuntimeError("the emulator did not start")

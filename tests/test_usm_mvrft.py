@@ -60,7 +60,8 @@ def test_the_batched_cost_equals_eq_2_written_one_candidate_at_a_time():
     """The benchmark's reference (``pipeline.tools.naive``: eq (2) by lfilter and np.roots, one
     candidate per call, CMA-ES through cma's own loop and bounds) gives the batched cost's numbers,
     the same penalty for an unstable C⁻¹, and finds the same optimum."""
-    from pipeline.tools.naive import PENALTY, cmaes_per_candidate, mvrft_d_cost
+    from methods.core.problem import PENALTY
+    from pipeline.tools.naive import cmaes_per_candidate, mvrft_d_cost
 
     plant, g, c, m, exp = ideal_usm_case()
     method = ModifiedVRFTD(m, a_bounds=[0, 90])

@@ -70,7 +70,7 @@ from pipeline.stages.tune import tune_offline
 from pipeline.stages.validate import validate
 from pipeline.tools import naive
 from pipeline.tools.bench_device import device_sessions
-from pipeline.tools.bench_launchers import LAUNCHERS, launcher_overhead
+from pipeline.tools.bench_launchers import LAUNCHERS, children_cpu, launcher_overhead
 from pipeline.tools.bench_loops import frit_rls_online, nonlinear_loops
 from plants.linear import LinearPlant
 from plants.usm import UltrasonicMotor
@@ -190,11 +190,11 @@ def vtiger_nine() -> list[tuple[str, str, str]]:
 
 def _cpu(cmd: list[str], cwd: Path) -> float:
     """CPU seconds (user + system) of a child process."""
-    before = _children_cpu()
+    before = children_cpu()
     res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {res.stderr.strip().splitlines()[-1:]}")
-    return _children_cpu() - before
+    return children_cpu() - before
 
 
 def single_run(repeat: int = 5) -> list[tuple[str, str, str]]:
@@ -276,14 +276,6 @@ def prediction_cost(repeat: int = 3) -> list[tuple[str, str, str]]:
         rows.append((f"prediction, {label}", f"{p * 1e3:.0f} ms = {100 * p / b:.0f} % of tune + validate "
                                              f"({b * 1e3:.0f} ms)", "≤ 20 %"))
     return rows
-
-
-def _children_cpu() -> float:
-    """CPU seconds (user + system) of this process's children that have been waited for."""
-    import resource
-
-    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return ru.ru_utime + ru.ru_stime
 
 
 #: What each benchmark costs on a 2-core machine, roughly (stated before it runs).

@@ -12,7 +12,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -71,67 +71,59 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _aborted(err: PlantError) -> str:
-    """The value of a session the plant aborted (a deadline missed by far, a reply that did not come)."""
-    return (f"aborted: {one_line(err)} (against the local emulator: the machine was too busy for 100 Hz; "
-            "run the benchmark on a quiet machine)")
+#: The emulated DC motor of the motor sessions, and the serial line they serve it on.
+MOTOR = ("plant=dc_motor", "plant.noise_std_rpm=0")
+SERIAL = ("--serial", "socket://127.0.0.1:0")
 
 
-def _serial_loop(motor: list[str]) -> tuple[str, str, str]:
-    label = "closed loop on the serial emulator, 10 s at 100 Hz"
-    with _emulator(*motor, "--serial", "socket://127.0.0.1:0") as url:
-        try:
-            plant = _motor_loop(url, 10.0)
-        except PlantError as err:
-            return label, _aborted(err), "< 1 %"
+def _row(label: str, session: Callable[[], str], target: str = "< 1 %") -> tuple[str, str, str]:
+    """A session's row: its figure, or the reason the plant aborted it (against the local emulator:
+    a machine too busy for 100 Hz, a deadline missed by far or a reply that came too late)."""
+    try:
+        value = session()
+    except PlantError as err:
+        value = (f"aborted: {one_line(err)} (against the local emulator: the machine was too busy for 100 Hz; "
+                 "run the benchmark on a quiet machine)")
+    return label, value, target
+
+
+def _motor_misses(serve: Sequence[str], seconds: float, **kw) -> str:
+    """The deadline misses of a session of ``seconds`` on the emulated motor served at ``serve``."""
+    with _emulator(*MOTOR, *serve) as url:
+        plant = _motor_loop(url, seconds, **kw)
         plant.close()
-    return label, _misses(plant), "< 1 %"
+    return _misses(plant)
 
 
-def _frit_rls_serial() -> tuple[str, str, str]:
-    label = "FRIT-RLS online on the serial emulator (USM), 10 s at 100 Hz"
-    usm_args = ["plant=usm", "plant.sample_time=0.01", "plant.noise_std=0", "--serial", "socket://127.0.0.1:0"]
-    with _emulator(*usm_args) as url:
+def _frit_rls_misses() -> str:
+    """The deadline misses of FRIT-RLS tuning online on the emulated USM, and its real-time factor."""
+    with _emulator("plant=usm", "plant.sample_time=0.01", "plant.noise_std=0", *SERIAL) as url:
         usm = DevicePlant(url, TS, [-100.0, 100.0])
         method = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, compensator_a=20.0)
         try:
             _, res = tune_online(method, usm, Square(amplitude=4.5, period=5.0, duration=10.0),
                                  pid(TS, form="filtered", tau=0.1), np.array([1.0, 1.0, 0.1]), Streams(0))
-        except PlantError as err:
-            return label, _aborted(err), "< 1 %"
         finally:
             usm.close()
-    return label, f"{_misses(usm)}; {res.metrics['realtime_factor']:.3f}× real time", "< 1 %"
+    return f"{_misses(usm)}; {res.metrics['realtime_factor']:.3f}× real time"
 
 
-def _opcua_loop(motor: list[str]) -> tuple[str, str, str]:
-    label = "closed loop on the OPC UA emulator, 5 s at 100 Hz"
-    with _emulator(*motor, "--opcua", f"opc.tcp://127.0.0.1:{_free_port()}/") as url:
-        try:
-            plant = _motor_loop(url, 5.0, transport="opcua", input_node="ns=2;s=u", output_node="ns=2;s=y")
-        except PlantError as err:
-            return label, _aborted(err), "< 1 %"
-        plant.close()
-    return label, _misses(plant), "< 1 %"
-
-
-def _silent(motor: list[str], tmp: Path) -> tuple[str, str, str]:
+def _silent_ms(tmp: Path) -> str:
+    """From the request a silent device does not answer to the safe input, read off the emulator's log."""
     log = tmp / "silent.csv"
-    with _emulator(*motor, "--serial", "socket://127.0.0.1:0", "--stop-after", "200", log=log) as url, \
+    with _emulator(*MOTOR, *SERIAL, "--stop-after", "200", log=log) as url, \
             contextlib.suppress(PlantError):  # (the session ends on the silence it measures)
         _motor_loop(url, 5.0)
     req = _requests(log)
     last = max(i for i, r in enumerate(req[:-1]) if r["command"] == "U" and req[i + 1]["command"] == "Y?")
     silent, safe = req[last + 1], next(r for r in req[last + 2:] if r["command"] == "U")
-    return ("device silent: unanswered request → safe input (watchdog: half a period)",
-            f"{(float(safe['t_s']) - float(silent['t_s'])) * 1e3:.1f} ms (safe input {safe['value']})",
-            f"≤ {TS * 1e3:.0f} ms")
+    return f"{(float(safe['t_s']) - float(silent['t_s'])) * 1e3:.1f} ms (safe input {safe['value']})"
 
 
-def _ctrl_c(motor: list[str], tmp: Path) -> tuple[str, str, str]:
-    label, target = "Ctrl-C → safe input", f"≤ {TS * 1e3:.0f} ms"
+def _ctrl_c_ms(tmp: Path) -> str:
+    """From Ctrl-C, 2 s into a session, to the safe input, read off the emulator's log."""
     log = tmp / "ctrl_c.csv"
-    with _emulator(*motor, "--serial", "socket://127.0.0.1:0", log=log) as url:
+    with _emulator(*MOTOR, *SERIAL, log=log) as url:
         sent: list[float] = []
         cancel = threading.Event()
 
@@ -146,24 +138,30 @@ def _ctrl_c(motor: list[str], tmp: Path) -> tuple[str, str, str]:
             _motor_loop(url, 5.0)
         except KeyboardInterrupt:
             pass
-        except PlantError as err:  # (aborted before the interrupt: nothing to measure)
+        except PlantError:  # (aborted before the interrupt: nothing to measure)
             try:
                 cancel.set()
                 thread.join()
                 time.sleep(0.1)  # (an interrupt sent just before the cancel lands here, not later)
             except KeyboardInterrupt:
                 pass
-            return label, _aborted(err), target
+            raise
     safe = next(r for r in _requests(log) if r["command"] == "U" and float(r["t_s"]) >= sent[0])
-    return label, f"{(float(safe['t_s']) - sent[0]) * 1e3:.1f} ms (safe input {safe['value']})", target
+    return f"{(float(safe['t_s']) - sent[0]) * 1e3:.1f} ms (safe input {safe['value']})"
 
 
 def device_sessions() -> list[tuple[str, str, str]]:
     """Deadline misses of 100 Hz sessions (serial and OPC UA, and FRIT-RLS online), and the time
     from a silent device, and from Ctrl-C, to the safe input. A session the plant aborts (on a busy
     machine: a deadline missed by far, a reply that did not come in time) is its row's value."""
-    motor = ["plant=dc_motor", "plant.noise_std_rpm=0"]
-    rows = [_serial_loop(motor), _frit_rls_serial(), _opcua_loop(motor)]
+    rows = [_row("closed loop on the serial emulator, 10 s at 100 Hz", lambda: _motor_misses(SERIAL, 10.0)),
+            _row("FRIT-RLS online on the serial emulator (USM), 10 s at 100 Hz", _frit_rls_misses),
+            _row("closed loop on the OPC UA emulator, 5 s at 100 Hz",
+                 lambda: _motor_misses(("--opcua", f"opc.tcp://127.0.0.1:{_free_port()}/"), 5.0, transport="opcua",
+                                       input_node="ns=2;s=u", output_node="ns=2;s=y"))]
+    safe = f"≤ {TS * 1e3:.0f} ms"
     with tempfile.TemporaryDirectory() as tmp:
-        rows += [_silent(motor, Path(tmp)), _ctrl_c(motor, Path(tmp))]
+        rows += [_row("device silent: unanswered request → safe input (watchdog: half a period)",
+                      lambda: _silent_ms(Path(tmp)), safe),
+                 _row("Ctrl-C → safe input", lambda: _ctrl_c_ms(Path(tmp)), safe)]
     return rows

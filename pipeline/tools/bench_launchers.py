@@ -45,10 +45,10 @@ def launcher_overhead(jobs: int = 200, workers: int = 2, only: Sequence[str] | N
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     env.pop("MLFLOW_TRACKING_URI", None)
     with tempfile.TemporaryDirectory() as tmp:
-        before = _machine_cpu()
+        before = machine_cpu()
         subprocess.run([sys.executable, "-m", "pipeline.tools.handwritten", "--loop", str(jobs), tmp], check=True,
                        capture_output=True)
-        loop_cpu = (_machine_cpu() - before) / jobs
+        loop_cpu = (machine_cpu() - before) / jobs
     rows.append((f"hand-written loop of the {jobs} jobs in one process (no prediction), CPU", f"{loop_cpu:.2f} s/run",
                  ""))
     for name, extra in LAUNCHERS.items():
@@ -67,11 +67,11 @@ def _study(name: str, extra: list[str], jobs: int, workers: int, loop_cpu: float
         cwd = Path(tmp)
         cmd = [sys.executable, "-m", "pipeline", "-m", "plant=g1", "method=vrft", "data.duration=5",
                "plots=false", f"seed=range({jobs})", *extra]
-        before = _machine_cpu()
+        before = machine_cpu()
         t0 = time.perf_counter()
         res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
         wall = time.perf_counter() - t0
-        cpu = (_machine_cpu() - before) / jobs  # (the launcher, its workers, Ray's daemons)
+        cpu = (machine_cpu() - before) / jobs  # (the launcher, its workers, Ray's daemons)
         docs = [json.loads(p.read_text()) for p in cwd.glob("outputs/multirun/*/*/*/summary.json")]
     if res.returncode != 0 or len(docs) != jobs:
         return [(f"{jobs}-job seed study, {name}", f"failed ({len(docs)} summaries): "
@@ -85,7 +85,7 @@ def _study(name: str, extra: list[str], jobs: int, workers: int, loop_cpu: float
              f"{cpu - loop_cpu:.2f} s/job ({cpu:.2f} s/job against {loop_cpu:.2f} s/run)", target)]
 
 
-def _machine_cpu() -> float:
+def machine_cpu() -> float:
     """Busy CPU seconds of the whole machine (Linux's /proc/stat), else of this process's children
     that have been waited for. A sweep's processes are not all this process's descendants that it
     waits for (Ray's workers are the raylet's), so the launchers' figures take the machine's: they
@@ -94,9 +94,14 @@ def _machine_cpu() -> float:
         with open("/proc/stat") as f:
             v = [int(x) for x in f.readline().split()[1:9]]
     except (OSError, ValueError):
-        import resource
-
-        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-        return ru.ru_utime + ru.ru_stime
+        return children_cpu()
     user, nice, system, _idle, _iowait, irq, softirq, _steal = v  # (a hypervisor's steal is no one's work here)
     return (user + nice + system + irq + softirq) / os.sysconf("SC_CLK_TCK")
+
+
+def children_cpu() -> float:
+    """CPU seconds (user + system) of this process's children that have been waited for."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime

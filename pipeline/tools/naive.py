@@ -9,8 +9,9 @@ written as a user writes it first: the dead zone D_a with NumPy, C⁻¹(z, θ) b
 :func:`scipy.signal.lfilter` (den / num of the controller), the stability of C⁻¹ from the roots of
 C's numerator, and CMA-ES driving it through ``cma``'s own loop (:meth:`cma.CMAEvolutionStrategy.optimize`),
 one call of the cost per candidate, with ``cma``'s own bound handling on the box normalised to
-[0, 1]ⁿ. It shares nothing with :mod:`methods.mvrft` but the signals u₀ and ē, so that it is also an
-independent computation of the batched cost (``tests/test_mvrft.py``).
+[0, 1]ⁿ. It shares nothing with :mod:`methods.mvrft` but the signals u₀ and ē and the finite
+penalty, so that it is also an independent computation of the batched cost
+(``tests/test_usm_mvrft.py``).
 """
 
 from __future__ import annotations
@@ -21,13 +22,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import signal
 
+from methods.core.problem import PENALTY  # (a candidate whose C⁻¹ is unstable: the batched stage's penalty)
+
 if TYPE_CHECKING:
     from methods.core.controllers import LinearController
     from methods.core.experiment import Experiment
     from methods.mvrft import ModifiedVRFTD
-
-#: The cost of a candidate whose C⁻¹ is unstable (a finite penalty, as the batched stage's).
-PENALTY = 1e30
 
 
 def mvrft_d_cost(u0: np.ndarray, e_bar: np.ndarray, controller: LinearController) -> Callable[[np.ndarray], float]:
