@@ -31,6 +31,7 @@ from helpers import Runner  # noqa: E402 - after the BLAS threads are set (helpe
 def pytest_configure(config) -> None:
     """Under xdist, the controller starts the session's warm interpreter for CLI launches in the
     background (:mod:`forked`), where the tests to run launch any: one for all the workers."""
+    _one_collection_at_exit(config)
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
     if "not cli" in (config.option.markexpr or ""):  # (a test that forks all the same starts its own)
@@ -40,6 +41,25 @@ def pytest_configure(config) -> None:
         from forked import Zygote
 
         Zygote.share()
+
+
+def _one_collection_at_exit(config) -> None:
+    """A worker's end without the collections that find nothing: pytest collects the garbage five
+    times at the end of a session (to report unraisable exceptions), and the interpreter once more
+    as it exits. In a worker that has imported MLflow, SciPy and Matplotlib each is about 0.6 s, and
+    they were 5 s of the suite's end, with the cores idle. One collection finds what a test left
+    behind; the objects still alive at exit are then frozen (:func:`gc.freeze`), not traversed."""
+    try:
+        from _pytest.unraisableexception import gc_collect_iterations_key
+    except ImportError:  # (a pytest without it: its own number of collections)
+        pass
+    else:
+        config.stash[gc_collect_iterations_key] = 1
+    if hasattr(config, "workerinput"):
+        import atexit
+        import gc
+
+        atexit.register(gc.freeze)  # (registered early, so it runs after the other exit handlers)
 
 
 def _test_files(path: Path) -> list[Path]:

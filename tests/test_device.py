@@ -25,6 +25,10 @@ import pytest
 from forked import Forked
 from helpers import wait_for
 
+#: One xdist worker runs this module's sessions one after another (as the largest group, from the
+#: start): they wait in real time, and spread over every worker they would leave the cores idle.
+pytestmark = pytest.mark.xdist_group("device")
+
 TS = 0.01  # 100 Hz
 #: A short VRFT session on the DC motor at its operating point (20 -> 30 rpm), on the emulator and on the simulator.
 VRFT = ["method=vrft", "controller=pid_dc_motor", "data=step", "data.offset=20", "data.amplitude=10", "data.start=0.5",
