@@ -165,7 +165,25 @@ def table1_sweep() -> list[tuple[str, str, str]]:
 
 
 def vtiger_nine() -> list[tuple[str, str, str]]:
-    """The nine V-Tiger tune stages of the G1–G9 preset (100 s step data, hold 1, PSO 40 × 60), one after another."""
+    """The nine V-Tiger tune stages of G1–G9 (100 s step data, PSO 40 × 60), one after another: on
+    the paper's periodic extension (hold 0, the target's figure), and with the G1–G9 preset's hold,
+    whose period is (1 + hold) times as long, and so is each candidate's virtual response."""
+    import yaml
+
+    preset = yaml.safe_load((config_dir() / "experiment" / "vtiger_g1_g9.yaml").read_text())
+    hold = int(preset["method"]["hold"])
+    paper, slowest = _vtiger_stages(0)
+    rows = [("V-Tiger, nine tune stages G1–G9 (100 s data, PSO 40 × 60), the paper's periodic extension (hold 0)",
+             f"{paper:.1f} s (slowest {slowest[0]}: {slowest[1]:.2f} s)", "≤ 3 s (naive prototype: 16.6 s per plant)")]
+    if hold:
+        total, slowest = _vtiger_stages(hold)
+        rows.append((f"the same with the preset's hold {hold} (experiment=vtiger_g1_g9: a period {1 + hold}× as long)",
+                     f"{total:.1f} s (slowest {slowest[0]}: {slowest[1]:.2f} s), {total / paper:.1f}× hold 0", ""))
+    return rows
+
+
+def _vtiger_stages(hold: int) -> tuple[float, tuple[str, float]]:
+    """(total, (slowest plant, its time)) of the nine tune stages with ``hold``."""
     import numpy as np
     import yaml
 
@@ -180,12 +198,11 @@ def vtiger_nine() -> list[tuple[str, str, str]]:
         d = closed_loop(plant, c.tf(zn), np.ones(n))
         exp = Experiment(ts=ts, t=np.arange(n) * ts, r=np.ones(n), u=d.u, y=d.y)
         t0 = time.perf_counter()
-        VTiger(hold=1).tune(exp, c, PSO(seed=0), zn)  # as the preset
+        VTiger(hold=hold).tune(exp, c, PSO(seed=0), zn)
         dt = time.perf_counter() - t0
         total += dt
         worst = max(worst, (f"g{i}", dt), key=lambda w: w[1])
-    return [("V-Tiger, nine tune stages G1–G9 (100 s data, PSO 40 × 60)", f"{total:.1f} s (slowest {worst[0]}: "
-             f"{worst[1]:.2f} s)", "≤ 3 s (naive prototype: 16.6 s per plant)")]
+    return total, worst
 
 
 def _cpu(cmd: list[str], cwd: Path) -> float:
@@ -280,7 +297,7 @@ def prediction_cost(repeat: int = 3) -> list[tuple[str, str, str]]:
 
 #: What each benchmark costs on a 2-core machine, roughly (stated before it runs).
 DURATION = {"vrft": "10 s", "end_to_end": "30 s", "single_run": "1 min", "mvrft_d": "1 min", "table1": "3 min",
-            "vtiger": "1 min", "frit_rls": "20 s", "loops": "10 s",
+            "vtiger": "2 min", "frit_rls": "20 s", "loops": "10 s",
             "prediction": "30 s", "device": "1 min (real time, against the emulator)",
             "launchers": "20-30 min (200 jobs on 3 launchers, twice on 2 of them)"}
 
