@@ -182,9 +182,10 @@ class OnlineTuner:
                 "feedback_gain": float(self.feedback_gain or 0.0), "two_dof": bool(self.two_dof),
                 "frozen": bool(self.frozen)}
 
-    def _stepper(self) -> Callable[[float, float], float]:
+    def _stepper(self, general: bool = False) -> Callable[[float, float], float]:
         """:meth:`step` as a closure over the state :meth:`reset` made (it runs every sample: locals,
-        not attributes), with the compiled kernel's floating-point operations in their order."""
+        not attributes), with the compiled kernel's floating-point operations in their order (a
+        1-DOF PID's written out, :meth:`_stepper3`, unless ``general``)."""
         theta, frozen, nonnegative = self.theta, self.frozen, self.nonnegative
         n = len(theta)
         a = self.alpha
@@ -195,6 +196,8 @@ class OnlineTuner:
         m_r = self._m_r
         feedback_gain, regressor_a, comp = self.feedback_gain, self.regressor_a, self._comp
         keep = self.history.append
+        if n == 3 and feedback_gain is None and not regressor_a and not general:
+            return self._stepper3()
 
         def step(r: float, y: float) -> float:
             if not frozen:
@@ -225,6 +228,41 @@ class OnlineTuner:
             if regressor_a:
                 u_reg = float(np.sign(u_c) * max(abs(u_c) - regressor_a, 0.0))
             m_u(u_reg)
+            keep(theta.copy())
+            return comp(u_c) if comp else u_c
+
+        return step
+
+
+    def _stepper3(self) -> Callable[[float, float], float]:
+        """:meth:`_stepper` for the 1-DOF loop of three gains (a PID), its loops written out: the
+        same floating-point operations in the same order, about a tenth off the Python loop."""
+        theta, frozen, nonnegative = self.theta, self.frozen, self.nonnegative
+        a = self.alpha
+        b = 1 - a  # ((1 − α) of eq (8), the float the loop computed every sample)
+        th, update = self.rls.theta, self.rls.update
+        x0, x1, x2 = (f.step for f in self._xi_f)
+        e0, e1, e2 = (f.step for f in self._e_f)
+        one_minus_m = self._one_minus_m.step
+        mu_z, m_u = self._m_u.z, self._m_u.step
+        has_mu = bool(mu_z)  # (M's state has a fixed length)
+        comp, keep = self._comp, self.history.append
+
+        def step(r: float, y: float) -> float:
+            if not frozen:
+                v = b * theta[0] + a * th[0]  # (8) with θ̂(k−1)
+                theta[0] = v if (v > 0.0 or not nonnegative) else 0.0
+                v = b * theta[1] + a * th[1]
+                theta[1] = v if (v > 0.0 or not nonnegative) else 0.0
+                v = b * theta[2] + a * th[2]
+                theta[2] = v if (v > 0.0 or not nonnegative) else 0.0
+                w = one_minus_m(y)
+                update([x0(w), x1(w), x2(w)], mu_z[0] if has_mu else 0.0)  # (2), (3), (5)–(7)
+            e = r - y
+            u_c = 0.0 + theta[0] * e0(e)  # u = θᵀφ(z) e
+            u_c += theta[1] * e1(e)
+            u_c += theta[2] * e2(e)
+            m_u(u_c)
             keep(theta.copy())
             return comp(u_c) if comp else u_c
 

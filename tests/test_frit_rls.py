@@ -45,6 +45,28 @@ def test_the_unrolled_three_gain_update_is_the_general_one_to_the_bit():
     assert fast.p[0][2] == fast.p[2][0]  # (P mirrored: symmetric in floating point)
 
 
+@pytest.mark.parametrize("nonnegative", [True, False])
+def test_the_written_out_pid_step_is_the_general_one_to_the_bit(nonnegative):
+    """The 1-DOF PID's tuner step (its loops over the three gains written out) gives the general
+    step's u and gains exactly, online and frozen, with gains that the data drives below zero."""
+    rng = np.random.default_rng(5)
+    r, y = rng.normal(size=3000), rng.normal(size=3000) * 3.0
+    method = FRITRLS({"num": [1.0], "den": [0.0025, 0.1, 1.0]}, lam=0.99, alpha=0.3, nonnegative=nonnegative,
+                     compensator_a=2.0)
+    c = pid(1e-3, form="filtered", tau=0.1)
+    for frozen in (False, True):
+        fast, general = method.tuner(c, np.array([1.0, 1.0, 0.1]), frozen=frozen), \
+            method.tuner(c, np.array([1.0, 1.0, 0.1]), frozen=frozen)
+        general.step = general._stepper(general=True)
+        assert fast.step.__qualname__.startswith("OnlineTuner._stepper3")  # (the written-out one is bound)
+        u_fast = [fast.step(rk, yk) for rk, yk in zip(r.tolist(), y.tolist())]
+        u_general = [general.step(rk, yk) for rk, yk in zip(r.tolist(), y.tolist())]
+        assert u_fast == u_general and fast.history == general.history
+        if not frozen:  # (the data drove a gain below zero: clipped to 0, or kept negative)
+            lowest = min(min(h) for h in fast.history)
+            assert lowest == 0.0 if nonnegative else lowest < 0.0
+
+
 def test_forgetting_factor_tracks_a_parameter_jump():
     rng = np.random.default_rng(1)
     xi = rng.normal(size=(2000, 2))
