@@ -186,6 +186,8 @@ class OnlineTuner:
         """:meth:`step` as a closure over the state :meth:`reset` made (it runs every sample: locals,
         not attributes), with the compiled kernel's floating-point operations in their order (a
         1-DOF PID's written out, :meth:`_stepper3`, unless ``general``)."""
+        if len(self.theta) == 3 and self.feedback_gain is None and not self.regressor_a and not general:
+            return self._stepper3()
         theta, frozen, nonnegative = self.theta, self.frozen, self.nonnegative
         n = len(theta)
         a = self.alpha
@@ -196,8 +198,6 @@ class OnlineTuner:
         m_r = self._m_r
         feedback_gain, regressor_a, comp = self.feedback_gain, self.regressor_a, self._comp
         keep = self.history.append
-        if n == 3 and feedback_gain is None and not regressor_a and not general:
-            return self._stepper3()
 
         def step(r: float, y: float) -> float:
             if not frozen:
@@ -233,10 +233,9 @@ class OnlineTuner:
 
         return step
 
-
     def _stepper3(self) -> Callable[[float, float], float]:
         """:meth:`_stepper` for the 1-DOF loop of three gains (a PID), its loops written out: the
-        same floating-point operations in the same order, about a tenth off the Python loop."""
+        same floating-point operations in the same order, about a sixth off the Python loop's time."""
         theta, frozen, nonnegative = self.theta, self.frozen, self.nonnegative
         a = self.alpha
         b = 1 - a  # ((1 − α) of eq (8), the float the loop computed every sample)

@@ -59,7 +59,7 @@ def _one_collection_at_exit(config) -> None:
         import atexit
         import gc
 
-        atexit.register(gc.freeze)  # (registered early, so it runs after the other exit handlers)
+        atexit.register(gc.freeze)  # (registered before the tests' imports: it runs after their exit handlers)
 
 
 def _test_files(path: Path) -> list[Path]:

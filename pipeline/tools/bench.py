@@ -168,40 +168,50 @@ def vtiger_nine() -> list[tuple[str, str, str]]:
     """The nine V-Tiger tune stages of G1–G9 (100 s step data, PSO 40 × 60), one after another: on
     the paper's periodic extension (hold 0, the target's figure), and with the G1–G9 preset's hold,
     whose period is (1 + hold) times as long, and so is each candidate's virtual response."""
-    import yaml
-
-    preset = yaml.safe_load((config_dir() / "experiment" / "vtiger_g1_g9.yaml").read_text())
-    hold = int(preset["method"]["hold"])
-    paper, slowest = _vtiger_stages(0)
+    hold = config.load(["experiment=vtiger_g1_g9", "tracking.enabled=false"]).components.method.step.hold
+    steps = _g_family_steps()
+    paper, slowest = _vtiger_stages(steps, 0)
     rows = [("V-Tiger, nine tune stages G1–G9 (100 s data, PSO 40 × 60), the paper's periodic extension (hold 0)",
              f"{paper:.1f} s (slowest {slowest[0]}: {slowest[1]:.2f} s)", "≤ 3 s (naive prototype: 16.6 s per plant)")]
     if hold:
-        total, slowest = _vtiger_stages(hold)
+        total, slowest = _vtiger_stages(steps, hold)
         rows.append((f"the same with the preset's hold {hold} (experiment=vtiger_g1_g9: a period {1 + hold}× as long)",
                      f"{total:.1f} s (slowest {slowest[0]}: {slowest[1]:.2f} s), {total / paper:.1f}× hold 0", ""))
     return rows
 
 
-def _vtiger_stages(hold: int) -> tuple[float, tuple[str, float]]:
-    """(total, (slowest plant, its time)) of the nine tune stages with ``hold``."""
+#: The Ziegler–Nichols PID of the V-Tiger paper's eq (22), the initial controller of G1–G9.
+ZN = (0.6, 0.381971, 0.23562)
+
+
+def _g_family_steps() -> list[tuple[str, Experiment]]:
+    """The 100 s step experiment of each of G1–G9 under :data:`ZN` (ts = 0.01 s)."""
     import numpy as np
     import yaml
 
     conf = config_dir() / "plant"
     ts, n = 0.01, 10000
-    zn = np.array([0.6, 0.381971, 0.23562])
-    total, worst = 0.0, ("", 0.0)
+    steps = []
     for i in range(1, 10):
         spec = yaml.safe_load((conf / f"g{i}.yaml").read_text())
         plant = LinearPlant(list(spec["num"]), list(spec["den"]), sample_time=ts)
-        c = pid(ts)
-        d = closed_loop(plant, c.tf(zn), np.ones(n))
-        exp = Experiment(ts=ts, t=np.arange(n) * ts, r=np.ones(n), u=d.u, y=d.y)
+        d = closed_loop(plant, pid(ts).tf(np.array(ZN)), np.ones(n))
+        steps.append((f"g{i}", Experiment(ts=ts, t=np.arange(n) * ts, r=np.ones(n), u=d.u, y=d.y)))
+    return steps
+
+
+def _vtiger_stages(steps: list[tuple[str, Experiment]], hold: int) -> tuple[float, tuple[str, float]]:
+    """(total, (slowest plant, its time)) of the tune stages on ``steps`` with ``hold``."""
+    import numpy as np
+
+    total, worst = 0.0, ("", 0.0)
+    for name, exp in steps:
+        method, c, solver = VTiger(hold=hold), pid(exp.ts), PSO(seed=0)
         t0 = time.perf_counter()
-        VTiger(hold=hold).tune(exp, c, PSO(seed=0), zn)
+        method.tune(exp, c, solver, np.array(ZN))
         dt = time.perf_counter() - t0
         total += dt
-        worst = max(worst, (f"g{i}", dt), key=lambda w: w[1])
+        worst = max(worst, (name, dt), key=lambda w: w[1])
     return total, worst
 
 

@@ -51,7 +51,9 @@ def mvrft_d_cost(u0: np.ndarray, e_bar: np.ndarray, controller: LinearController
 def cmaes_per_candidate(cost: Callable[[np.ndarray], float], x0: np.ndarray, lb: np.ndarray, ub: np.ndarray,
                         sigma0: float = 0.3, max_iter: int = 500, seed: int = 1) -> tuple[np.ndarray, float, int]:
     """CMA-ES on ``cost`` over the box [lb, ub], one candidate per call: (x, J, evaluations)."""
-    import cma
+    from methods.optim.cmaes import import_cma
+
+    cma = import_cma()  # (as the batched stage imports it: without matplotlib)
 
     width = ub - lb
     es = cma.CMAEvolutionStrategy(((x0 - lb) / width).tolist(), sigma0,
